@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install run test test-slow figures hard bench clean
+.PHONY: install run test test-slow figures hard bench studies clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
@@ -26,6 +26,10 @@ test-slow: $(STAMP)
 
 figures: $(STAMP)
 	$(BIN)/python -m dedae.figures outputs/figures
+
+studies: $(STAMP)
+	$(BIN)/dedae sweep configs/study_fig12_fig15.yaml
+	$(BIN)/dedae sweep configs/study_ramp_wide.yaml
 
 bench: $(STAMP)
 	$(BIN)/dedae bench -o outputs/bench

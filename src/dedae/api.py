@@ -61,7 +61,7 @@ def scene_from(config) -> Scene:
         snap=ev["snap_through"], hoop=ev["hoop_compression"],
         breakdown_field=None if ev.get("breakdown_field") is None else float(ev["breakdown_field"]),
         gent_lock=ev.get("gent_lock", "stop"), lock_fraction=float(ev.get("gent_lock_fraction", 0.98)),
-        runaway_V=float(ev.get("runaway_V", 1000.0)), curve_limit=cur.get("limit", "short"),
+        runaway_V=float(ev.get("runaway_V", 1000.0)), stop_at_critical=ev.get("critical", "record") == "stop", curve_limit=cur.get("limit", "short"),
         curve_p_max=float(cur.get("p_max", 2.5)), curve_V_max=float(cur.get("V_max", 150.0)),
         curve_points=int(cur.get("points", 400)), flush_seconds=float(cfg["output"].get("flush_seconds", 5.0)),
     )

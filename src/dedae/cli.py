@@ -1,4 +1,4 @@
-"""The ``dedae`` command line: run | info | equilibria | plot (INTERFACE.md).
+"""The ``dedae`` command line: run | info | equilibria | plot | sweep | bench (INTERFACE.md).
 
 Exit codes: 0 finished (complete, or stopped by a configured event), 1 the solver failed (archive still written),
 2 invalid input (one ``dedae: error: ...`` line on stderr, nothing written), 130 interrupted (SIGINT/SIGTERM;
@@ -8,7 +8,6 @@ the archive holds what was computed, status ``interrupted``).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import os
@@ -137,43 +136,24 @@ class _Progress:
 # ----------------------------------------------------------------------------------------- commands
 
 def cmd_run(args) -> int:
-    from dedae import archive
-
     cfg = load_config(args.config, list(args.set or []))
     if args.output:
         cfg = load_config(cfg, [("output.archive", args.output)])
     path = cfg.get("output.archive")
     _check_archive_target(path, "output.archive" if not args.output else "-o")
 
-    api = _lazy("dedae.api", "the solvers")  # lazily: heavy, and the CLI must import without them
+    job = _lazy("dedae.job", "the solvers")  # lazily: heavy, and the CLI must import without them
 
     prov = {"command": " ".join(["dedae", *args._argv]),
             "config_file": cfg.source, "overrides": [str(o) for o in (args.set or [])], "cwd": os.getcwd()}
-    flush = float(cfg.get("output.flush_seconds"))
     stop = _StopFlag().install()
     progress = _Progress(enabled=not args.quiet and _isatty(sys.stderr))
-    last = {"t": time.monotonic(), "warned": False}
-
-    def checkpoint(partial):
-        now = time.monotonic()
-        if now - last["t"] < flush:
-            return
-        try:
-            archive.write(dataclasses.replace(partial, status="interrupted"), path, cfg.yaml, prov)
-        except Exception as e:  # a failing checkpoint must not kill the run; the final write will report
-            if not last["warned"]:
-                print(f"dedae: warning: checkpoint not written ({e})", file=sys.stderr)
-                last["warned"] = True
-        last["t"] = time.monotonic()
-
     try:
-        result = api.run(cfg, progress=progress, checkpoint=checkpoint, should_stop=stop)
+        result = job.run_to_archive(cfg, path, prov, progress=progress, should_stop=stop,
+                                    warn=lambda text: print(f"dedae: warning: {text}", file=sys.stderr))
     finally:
         progress.close()
         stop.restore()
-    if stop.stop and not str(result.status).startswith(("failed", "interrupted")):
-        result = dataclasses.replace(result, status="interrupted")
-    archive.write(result, path, cfg.yaml, prov)
     if not args.quiet:
         n = len(result.events)
         print(f"{path}: {result.status} ({n} event{'s' if n != 1 else ''})")
@@ -296,8 +276,73 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+def _interrupt_on_term(signum, frame):
+    raise KeyboardInterrupt
+
+
+def cmd_sweep(args) -> int:
+    from dedae import sweep
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError("--workers", f"{args.workers} is not a worker count", "an integer >= 1")
+    study = sweep.load_study(args.study, list(args.set or []), folder=args.output)
+    check_output_dir(os.path.join(study.folder, "cases"), "folder" if not args.output else "-o")
+    if args.list:
+        for c in study.cases:
+            state = sweep.case_status(c.archive) or "pending"
+            params = ", ".join(f"{k}={v}" for k, v in c.params.items())
+            print(f"{c.key}  {c.role:<11s}  {state:<40.40s}  {params}")
+        return EXIT_OK
+    show = not args.quiet
+
+    def progress(done, total, failed, running, elapsed):
+        if not show:
+            return
+        eta = f", about {elapsed / done * (total - done):.0f} s to go" if done and done < total else ""
+        text = f"sweep {study.name}: {done}/{total} cases done, {failed} failed, {running} running, {elapsed:.0f} s{eta}"
+        try:
+            if _isatty(sys.stderr):
+                sys.stderr.write("\r" + text + "   ")
+            elif done == total or done % max(1, total // 10) == 0:
+                sys.stderr.write(text + "\n")
+            sys.stderr.flush()
+        except Exception:  # pragma: no cover
+            pass
+
+    old = signal.signal(signal.SIGTERM, _interrupt_on_term)  # SIGTERM like Ctrl-C: finished cases are kept
+    try:
+        out = sweep.execute(study, workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
+                            force=args.force,
+                            progress=progress, provenance={"command": " ".join(["dedae", *args._argv]),
+                                                           "cwd": os.getcwd()})
+    finally:
+        signal.signal(signal.SIGTERM, old)
+        if show and _isatty(sys.stderr):
+            sys.stderr.write("\n")
+    plots = []
+    if not args.no_plots and not out.interrupted:
+        study_plots = _lazy("dedae.study_plots", "plotting")
+        plots = study_plots.plot_study(out.rows, study.varied, study.folder)
+    failed = [r for r in out.rows if str(r["status"]).startswith(("failed", "error"))]
+    if show:
+        print(f"{os.path.join(study.folder, 'study.h5')}: {len(out.rows)} cases, {len(out.computed)} computed now, "
+              f"{len(out.skipped)} already complete, {len(failed)} failed"
+              + (" (interrupted)" if out.interrupted else "") + f", {out.wall_s:.1f} s")
+        for pth in plots:
+            print(pth)
+    if out.interrupted:
+        return EXIT_INTERRUPTED
+    return EXIT_FAILED if failed else EXIT_OK
+
+
 def cmd_bench(args) -> int:
     check_output_dir(args.output, "-o")
+    if args.sweep:
+        from dedae import sweep, sweep_bench
+
+        sweep.load_study(args.sweep)  # a bad study: exit 2 before anything runs
+        print(sweep_bench.run(args.sweep, args.output))
+        return EXIT_OK
     from dedae import bench
 
     print(bench.main(args.output, quick=args.quick))
@@ -359,9 +404,26 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("-o", "--output", metavar="DIR", help="output folder (default: <archive stem>_plots)")
     pl.set_defaults(func=cmd_plot)
 
+    sw = sub.add_parser("sweep", help="a parameter study on dask.distributed: one archive per case, a table")
+    sw.add_argument("study", metavar="STUDY", help="study file (YAML): base scene, keys to vary")
+    sw.add_argument("--workers", type=_int, default=None, help="LocalCluster worker processes (default: cores)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                    help="run on an existing dask cluster (e.g. tcp://host:8786) instead of a LocalCluster")
+    sw.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
+                    help="override a key of the base scene in every case; VALUE is YAML (repeatable)")
+    sw.add_argument("-o", "--output", metavar="DIR", default=None, help="study folder (default: the study's folder)")
+    sw.add_argument("--retry-failed", action="store_true", help="also rerun cases whose archive says failed")
+    sw.add_argument("--force", action="store_true", help="recompute every case, complete or not")
+    sw.add_argument("--list", action="store_true", help="list the cases and their state; compute nothing")
+    sw.add_argument("--no-plots", action="store_true", help="no figures")
+    sw.add_argument("--quiet", "-q", action="store_true", help="no progress, no summary")
+    sw.set_defaults(func=cmd_sweep)
+
     b = sub.add_parser("bench", help="work-precision study of scene S1 (speed against error)")
     b.add_argument("--quick", action="store_true", help="a coarse ladder (about a minute)")
     b.add_argument("-o", "--output", metavar="DIR", default="outputs/bench")
+    b.add_argument("--sweep", metavar="STUDY", default=None,
+                   help="instead: a study on 1 and 2 workers (ratio) and the sweep's per-case overhead")
     b.set_defaults(func=cmd_bench)
     return p
 

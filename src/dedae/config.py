@@ -56,6 +56,7 @@ DEFAULTS: dict[str, Any] = {
         "gent_lock": "stop",
         "gent_lock_fraction": 0.98,
         "runaway_V": 1000.0,
+        "critical": "record",  # ramps: "stop" ends the run once its critical voltage is known
     },
     "output": {"archive": None, "flush_seconds": 5.0},
 }
@@ -435,6 +436,7 @@ CHECKS: dict[str, Callable] = {
     "events.gent_lock": choice("stop", "record"),
     "events.gent_lock_fraction": num(0, 1, lo_open=True, hi_open=True, allowed="a number in (0, 1)"),
     "events.runaway_V": _pos(),
+    "events.critical": choice("record", "stop"),
     "output.archive": _archive,
     "output.flush_seconds": _pos(),
 }

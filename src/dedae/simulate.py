@@ -50,6 +50,7 @@ class Scene:
     gent_lock: str = "stop"
     lock_fraction: float = 0.98
     runaway_V: float = 1000.0
+    stop_at_critical: bool = False  # ramps: end the run once its critical voltage is settled
     fold_fraction: float = 0.05
     curve_limit: str = "short"
     curve_p_max: float = 2.5
@@ -146,18 +147,26 @@ def _critical_from_history(rec: Recorder, rate: float):
     Growth episodes are the prominent peaks of dV/dt (prominence >= half the height). An episode is
     voltage-driven when the Maxwell stress at the pole is a fair share of the elastic one,
     phi^2 l_pole^2 >= 0.05; this sets aside the creep of the inflation, which under a slow ramp
-    happens at phi ~ K t_v with dV/dphi = (dV/dt)/K large but nothing to do with the voltage."""
+    happens at phi ~ K t_v with dV/dphi = (dV/dt)/K large but nothing to do with the voltage.
+    A fold with no stable landing (runaway) counts as the snap-through. When such a creep episode
+    accelerated (dV/dt rising 20% above its start: the balloon crept over a pressure hump, p0 above the
+    long-time peak) before the critical voltage, the result says so (``after_creep_growth_t``/``_phi``):
+    that critical voltage belongs to the state beyond the hump."""
     from scipy.signal import find_peaks
 
     snaps = [e for e in rec.events if e.kind == "snap_through" and e.t > 0]
     snap = None
-    if snaps:
-        e = snaps[0]
-        snap = {"kind": "snap_through", "t": e.t, "phi": e.phi, "V": e.data["V_before"]}
+    lost = [e for e in rec.events if e.kind in ("snap_through", "runaway") and e.t > 0]
+    if lost:  # a fold with no stable landing (runaway) is still where stability was lost
+        e = lost[0]
+        snap = {"kind": "snap_through", "t": e.t, "phi": e.phi,
+                "V": e.data.get("V_before", float(rec.step_V[-1]) if rec.step_V else float("nan"))}
+        if e.kind == "runaway":
+            snap["landing"] = "none (runaway)"
     t = np.array(rec.step_t)
     V = np.array(rec.step_V)
     L = np.array(rec.step_pole)
-    growth = None
+    growth = creep = None
     if len(t) >= 3:
         dt = np.diff(t)
         ok = dt > 0
@@ -172,14 +181,33 @@ def _critical_from_history(rec: Recorder, rate: float):
         for pk, pr in zip(peaks, props["prominences"]):
             i = pk - 1
             phi_i = rate * tmid[i]
-            if padded[pk] > 0 and pr >= 0.5 * padded[pk] and phi_i * phi_i * lmid[i] ** 2 >= 0.05:
+            if not (padded[pk] > 0 and pr >= 0.5 * padded[pk]):
+                continue
+            if phi_i * phi_i * lmid[i] ** 2 >= 0.05:
                 growth = {"kind": "steepest_growth", "t": float(tmid[i]), "phi": float(phi_i),
                           "V": float(np.interp(tmid[i], t, V)), "dV_dphi": float(slope[i] / rate)}
                 break
+            if creep is None and pk > 1 and padded[pk] > max(1.0, 1.2 * slope[0]):  # creep that accelerates
+                creep = {"t": float(tmid[i]), "phi": float(phi_i), "V": float(np.interp(tmid[i], t, V))}
     # growth that culminates in a fold (dV/dt ~ 1/sqrt(t* - t) just before it) belongs to the snap
-    if snap is not None and (growth is None or growth["phi"] >= snap["phi"] - 2e-3):
-        return snap
-    return growth
+    crit = snap if snap is not None and (growth is None or growth["phi"] >= snap["phi"] - 2e-3) else growth
+    if crit is not None and creep is not None and creep["t"] < crit["t"]:
+        # the creep alone carried the balloon past a pressure hump first (p0 above the long-time peak):
+        # this critical voltage belongs to the state beyond it
+        crit = {**crit, "after_creep_growth_t": creep["t"], "after_creep_growth_phi": creep["phi"]}
+    return crit
+
+
+def _settled_critical(rec: Recorder, rate: float, phi_now: float):
+    """The critical voltage once later data can no longer change it: a snap-through, or a growth episode
+    whose dV/dt has already fallen to half its peak (its prominence can only grow) and that is 2e-3 in phi
+    behind, so no fold right after it can claim it (see _critical_from_history)."""
+    crit = _critical_from_history(rec, rate)
+    if crit is None:
+        return None
+    if crit["kind"] == "snap_through" or phi_now > crit["phi"] + 2e-3:
+        return crit
+    return None
 
 
 # ====================================================================== transient
@@ -319,6 +347,10 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
             if k_out < len(outputs) and t >= outputs[k_out] - 1e-12 * max(1.0, t):
                 rec.store(outputs[k_out], q, z1, z2, p, voltage(t))
                 k_out += 1
+                if scene.stop_at_critical and voltage.kind != "constant":
+                    crit = _settled_critical(rec, voltage.rate, voltage(t))
+                    if crit is not None:
+                        return rec.result("stopped: critical voltage reached", critical=crit)
             if r.status != 2:
                 if t >= scene.t_end * (1 - 1e-14):
                     break

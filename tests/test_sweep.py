@@ -1,0 +1,250 @@
+"""Parameter studies (dedae.sweep, `dedae sweep`): case expansion, hashing, the table, dask execution,
+resuming after a kill, failure tolerance."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dedae import archive, cli, sweep
+from dedae.config import ConfigError
+
+BASE = {"material": {"k": 0.5}, "voltage": {"program": "constant", "phi": 0.0},
+        "time": {"t_end": 0.3, "outputs": 4}, "numerics": {"cells": 10}}
+
+
+def _study(tmp_path, **kw):
+    d = {"name": "s", "base": BASE, "vary": {"air.chamber_volume": [200, 400, 800]}, "folder": str(tmp_path / "s")}
+    d.update(kw)
+    return d
+
+
+@pytest.fixture(scope="module")
+def client():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                                       dashboard_address=None, silence_logs=40)
+    c = distributed.Client(cluster)
+    yield c
+    c.close()
+    cluster.close()
+
+
+# ------------------------------------------------------------------------------------------- expansion
+
+def test_product_zip_and_ranges(tmp_path):
+    st = sweep.load_study(_study(tmp_path, vary={"voltage.phi": {"lin": [0.0, 0.1, 3]},
+                                                 "air.chamber_volume": {"log": [100, 10000, 3]}},
+                                 zip=[{"air.p0": [1.5, 1.9], "material.k": [0.4, 0.6]}]))
+    runs = st.runs()
+    assert len(runs) == 3 * 3 * 2
+    vcs = sorted({c.params["air.chamber_volume"] for c in runs})
+    assert np.allclose(vcs, [100, 1000, 10000])
+    pairs = {(c.config["air"]["p0"], c.config["material"]["k"]) for c in runs}
+    assert pairs == {(1.5, 0.4), (1.9, 0.6)}  # zipped, not crossed
+    assert len({c.key for c in runs}) == len(runs)
+    assert all(c.archive == os.path.join(st.folder, "cases", f"{c.key}.h5") for c in runs)
+
+
+def test_hash_is_the_config_not_the_name(tmp_path):
+    a = sweep.load_study(_study(tmp_path))
+    b = sweep.load_study(_study(tmp_path, name="other", folder=str(tmp_path / "o")))
+    assert [c.key for c in a.cases] == [c.key for c in b.cases]
+    c = sweep.load_study(_study(tmp_path, set={"numerics.cells": 12}))
+    assert not {x.key for x in a.cases} & {x.key for x in c.cases}
+
+
+def test_ramp_end_and_limits(tmp_path):
+    base = {**BASE, "voltage": {"program": "ramp", "rate": 1.0, "phi_end": 0.2}}
+    st = sweep.load_study(_study(tmp_path, base=base, vary={"voltage.rate": [0.1, 1.0, 10.0],
+                                                             "air.chamber_volume": [275, 525]}, limits=True))
+    runs = st.runs()
+    assert len(runs) == 6
+    for c in runs:  # the ramp ends at phi_end whatever its rate
+        assert c.config["time"]["t_end"] == pytest.approx(0.2 / c.config["voltage"]["rate"])
+    lims = [c for c in st.cases if c.role != "run"]
+    assert len(lims) == 4  # short and long per chamber: the rate does not enter a quasi-static limit
+    for c in lims:
+        assert c.config["analysis"] == "quasistatic" and c.config["time"]["t_end"] == pytest.approx(0.2)
+    keys = {c.key for c in lims}
+    assert all(set(c.limits) <= keys and len(c.limits) == 2 for c in runs)
+
+
+@pytest.mark.parametrize("bad, key", [
+    ({"vary": {"air.chamber_volum": [1, 2]}}, "air.chamber_volum"),
+    ({"vary": {"air.chamber_volume": [100, -5]}}, "air.chamber_volume"),
+    ({"vary": {"air.chamber_volume": {"log": [0, 10, 3]}}}, "vary.air.chamber_volume"),
+    ({"vary": {"air.chamber_volume": []}}, "vary.air.chamber_volume"),
+    ({"zip": [{"air.p0": [1, 2], "material.k": [0.5]}]}, "zip[0]"),
+    ({"vary": {"air.p0": [1.0]}, "zip": [{"air.p0": [1.5]}]}, "vary.air.p0"),
+    ({"basis": {}}, "basis"),
+    ({"limits": True}, "limits"),  # a constant-voltage base has no ramp limits
+])
+def test_bad_study_is_one_clear_error(tmp_path, bad, key):
+    with pytest.raises(ConfigError) as e:
+        sweep.load_study(_study(tmp_path, **bad))
+    assert e.value.key == key
+
+
+def test_cli_bad_study_exit_2_nothing_written(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    f = tmp_path / "st.yaml"
+    f.write_text("base: {numerics: {cells: 10}}\nvary: {numerics.cells: [10, 2]}\n")
+    assert cli.main(["sweep", str(f), "--workers", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dedae: error: numerics.cells") and "numerics.cells=2" in err[0]
+    assert not (tmp_path / "outputs").exists()
+    assert cli.main(["sweep", str(f), "--workers", "0"]) == 2
+    assert cli.main(["sweep", str(tmp_path / "missing.yaml")]) == 2
+
+
+# ------------------------------------------------------------------------------------------- execution
+
+def test_execute_table_and_resume(tmp_path, client):
+    st = sweep.load_study(_study(tmp_path))
+    out = sweep.execute(st, client=client)
+    assert sorted(out.computed) == sorted(c.key for c in st.cases) and not out.errors
+    rows = sweep.read_table(os.path.join(st.folder, "study.h5"))
+    assert [r["case"] for r in rows] == [c.key for c in st.cases]
+    for r, c in zip(rows, st.cases):
+        assert r["status"] == "complete" and r["air.chamber_volume"] == c.params["air.chamber_volume"]
+        # the row is what the case's own archive says
+        assert r["final_V"] == pytest.approx(archive.info(c.archive)["final"]["V"])
+    # physics through the table: at phi = 0 the creep from p0 = 1.9 grows V faster in a bigger chamber
+    V = [r["final_V"] for r in sorted(rows, key=lambda r: r["air.chamber_volume"])]
+    assert V[0] < V[1] < V[2]
+    with open(os.path.join(st.folder, "study.csv")) as fh:
+        got = list(csv.DictReader(fh))
+    assert [g["case"] for g in got] == [r["case"] for r in rows]
+    mtimes = {c.key: os.stat(c.archive).st_mtime_ns for c in st.cases}
+    again = sweep.execute(st, client=client)
+    assert not again.computed and sorted(again.skipped) == sorted(mtimes)
+    assert {c.key: os.stat(c.archive).st_mtime_ns for c in st.cases} == mtimes
+    # a grown study computes only its new case
+    st2 = sweep.load_study(_study(tmp_path, vary={"air.chamber_volume": [200, 400, 800, 1600]}))
+    more = sweep.execute(st2, client=client)
+    assert len(more.computed) == 1 and st2.cases[-1].key in more.computed
+
+
+def test_failing_case_is_a_row_not_the_end(tmp_path, client):
+    st = sweep.load_study(_study(tmp_path, vary={"numerics.max_steps": [2, 100000]}))
+    out = sweep.execute(st, client=client)
+    by = {r["case"]: r for r in out.rows}
+    bad, good = st.cases[0], st.cases[1]
+    assert by[bad.key]["status"].startswith("failed: more than 2 steps")
+    assert by[good.key]["status"] == "complete"
+    assert archive.info(bad.archive)["status"].startswith("failed")  # what was computed is kept
+    # failed cases count as done, unless asked to retry them
+    assert sweep.is_done(bad.archive) and not sweep.is_done(bad.archive, retry_failed=True)
+
+
+def test_exception_in_a_case_becomes_an_error_row(tmp_path):
+    st = sweep.load_study(_study(tmp_path))
+    cfg = dict(st.cases[0].config)
+    cfg["material"] = {**cfg["material"], "k": 2.0}  # refused by the config layer on the worker
+    row = sweep.run_case(cfg, str(tmp_path / "x.h5"), {})
+    assert row["status"].startswith("error: ConfigError") and "material.k" in row["status"]
+    assert not (tmp_path / "x.h5").exists()
+
+
+# ------------------------------------------------------------------------------------------- CLI, kill
+
+def _cli(*args, **kw):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.Popen([sys.executable, "-m", "dedae", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env=env, start_new_session=True, **kw)
+
+
+def _done_rows(folder) -> int:
+    try:
+        rows = sweep.read_table(os.path.join(folder, "study.h5"))
+    except Exception:
+        return 0
+    return sum(1 for r in rows if r["status"] != "pending")
+
+
+def test_kill_midway_then_rerun_computes_only_the_missing(tmp_path, client):
+    folder = tmp_path / "k"
+    base = {**BASE, "time": {"t_end": 2.0, "outputs": 5}, "numerics": {"cells": 24}}
+    study = {"name": "k", "base": base, "vary": {"air.chamber_volume": [150, 250, 350, 450, 550, 650, 750, 850]},
+             "folder": str(folder)}
+    f = tmp_path / "k.yaml"
+    import yaml
+    f.write_text(yaml.safe_dump(study))
+    proc = _cli("sweep", str(f), "--workers", "2", "--no-plots")
+    deadline = time.monotonic() + 240
+    while _done_rows(folder) < 2 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert proc.poll() is None, proc.communicate()
+    os.killpg(proc.pid, signal.SIGKILL)  # the whole tree: main process, nanny and workers
+    proc.wait()
+    st = sweep.load_study(study)
+    done_before = {c.key for c in st.cases if sweep.is_done(c.archive)}
+    assert 2 <= len(done_before) < len(st.cases)
+    for c in st.cases:  # every archive on disk is readable with an honest status
+        if os.path.exists(c.archive):
+            assert archive.info(c.archive)["status"] in ("complete", "interrupted")
+    out = sweep.execute(st, client=client)
+    assert set(out.skipped) == done_before
+    assert set(out.computed) == {c.key for c in st.cases} - done_before
+    assert all(r["status"] == "complete" for r in out.rows)
+
+
+def test_cli_sweep_runs_on_a_local_cluster_and_plots(tmp_path):
+    base = {**BASE, "voltage": {"program": "ramp", "rate": 1.0, "phi_end": 0.2}, "numerics": {"cells": 12},
+            "events": {"critical": "stop"}, "time": {"outputs": 11}}
+    import yaml
+    f = tmp_path / "r.yaml"
+    f.write_text(yaml.safe_dump({"base": base, "vary": {"voltage.rate": [1.0, 4.0], "air.chamber_volume": [275, 1000]},
+                                 "limits": True, "folder": str(tmp_path / "r")}))
+    proc = _cli("sweep", str(f), "--workers", "2")
+    out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err.decode()
+    assert b"Traceback" not in err
+    rows = sweep.read_table(str(tmp_path / "r" / "study.h5"))
+    runs = [r for r in rows if r["role"] == "run"]
+    assert len(runs) == 4 and len(rows) == 8
+    for r in runs:
+        assert r["critical_kind"] in ("snap_through", "steepest_growth")
+        assert np.isfinite(r["short_limit_phi"]) and np.isfinite(r["long_limit_phi"])
+    # the paper's facts, on 12 cells: a bigger chamber lowers the critical voltage, a faster ramp raises it
+    crit = {(r["voltage.rate"], r["air.chamber_volume"]): r["critical_phi"] for r in runs}
+    assert crit[(1.0, 1000)] < crit[(1.0, 275)] and crit[(4.0, 1000)] < crit[(4.0, 275)]
+    assert crit[(1.0, 275)] < crit[(4.0, 275)] and crit[(1.0, 1000)] < crit[(4.0, 1000)]
+    short = {r["air.chamber_volume"]: r["short_limit_phi"] for r in runs}
+    assert all(crit[(K, vc)] < short[vc] for K, vc in crit)  # no ramp beats the instantaneous response
+    assert (tmp_path / "r" / "critical_vs_rate.png").stat().st_size > 10000
+    assert (tmp_path / "r" / "critical_map.png").exists()
+
+
+def test_cli_sweep_sigint_keeps_finished_cases(tmp_path):
+    import yaml
+    folder = tmp_path / "i"
+    base = {**BASE, "time": {"t_end": 2.0, "outputs": 5}, "numerics": {"cells": 24}}
+    f = tmp_path / "i.yaml"
+    f.write_text(yaml.safe_dump({"base": base, "folder": str(folder),
+                                 "vary": {"air.chamber_volume": [150, 250, 350, 450, 550, 650, 750, 850]}}))
+    proc = _cli("sweep", str(f), "--workers", "2", "--no-plots")
+    deadline = time.monotonic() + 240
+    while _done_rows(folder) < 1 and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert proc.poll() is None
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:  # finished before the signal landed: nothing to check but the table
+        pytest.skip("study finished before SIGINT")
+    assert proc.returncode == 130, err.decode()
+    assert b"Traceback" not in err
+    rows = sweep.read_table(str(folder / "study.h5"))
+    done = [r for r in rows if r["status"] == "complete"]
+    assert done
+    for r in done:
+        assert archive.info(str(folder / "cases" / f"{r['case']}.h5"))["status"] == "complete"
