@@ -38,7 +38,7 @@ def _group_label(key_vals) -> str:
 
 def plot_critical_vs_rate(rows: list[dict], varied: list[str], path) -> str:
     """Critical voltage against K (log axis), one curve per combination of the other varied keys."""
-    fig, axes = _new_figure(figsize=(6.4, 4.6))
+    fig, axes = _new_figure(figsize=(8.6, 4.6))
     ax = axes[0, 0]
     try:
         runs = [r for r in rows if r["role"] == "run"]
@@ -47,7 +47,10 @@ def plot_critical_vs_rate(rows: list[dict], varied: list[str], path) -> str:
         for r in runs:
             groups.setdefault(tuple(r[k] for k in others), []).append(r)
         colors = _colors(max(1, len(groups)))
-        for (gkey, members), color in zip(sorted(groups.items(), key=lambda kv: [str(x) for x in kv[0]]), colors):
+        def order_of(item):
+            return [(0, _num(x), "") if math.isfinite(_num(x)) else (1, 0.0, str(x)) for x in item[0]]
+
+        for (gkey, members), color in zip(sorted(groups.items(), key=order_of), colors):
             K = np.array([_num(r[RATE]) for r in members])
             phi = np.array([_num(r["critical_phi"]) for r in members])
             order = np.argsort(K)
@@ -72,7 +75,7 @@ def plot_critical_vs_rate(rows: list[dict], varied: list[str], path) -> str:
         ax.plot([], [], "ko", ms=5, label="snap-through")
         ax.plot([], [], "k^", ms=5, mfc="none", label="steepest growth (no fold)")
         ax.plot([], [], "x", color="0.25", ms=8, label="after a creep-driven growth at low voltage")
-        ax.legend(fontsize=7.5, loc="best")
+        ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         ax.grid(alpha=0.3, which="both")
         ax.set_title("critical voltage against ramp rate", fontsize=10)
         return _save(fig, path)
