@@ -225,22 +225,39 @@ def test_cli_sweep_runs_on_a_local_cluster_and_plots(tmp_path):
     assert (tmp_path / "r" / "critical_map.png").exists()
 
 
-def test_cli_sweep_sigint_keeps_finished_cases(tmp_path):
+def test_unwritable_study_folder_is_exit_2(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    f = tmp_path / "u.yaml"
+    f.write_text("base: {numerics: {cells: 10}}\nvary: {air.chamber_volume: [200, 300]}\n")
+    try:
+        if os.access(ro, os.W_OK):  # root ignores the mode
+            pytest.skip("running as root: cannot make a folder unwritable")
+        assert cli.main(["sweep", str(f), "-o", str(ro / "s")]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith("dedae: error: -o")
+    finally:
+        ro.chmod(0o700)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_cli_sweep_signal_keeps_finished_cases(tmp_path, sig):
     import yaml
     folder = tmp_path / "i"
     base = {**BASE, "time": {"t_end": 2.0, "outputs": 5}, "numerics": {"cells": 24}}
     f = tmp_path / "i.yaml"
     f.write_text(yaml.safe_dump({"base": base, "folder": str(folder),
-                                 "vary": {"air.chamber_volume": [150, 250, 350, 450, 550, 650, 750, 850]}}))
+                                 "vary": {"air.chamber_volume": [150 + 50 * i for i in range(14)]}}))
     proc = _cli("sweep", str(f), "--workers", "2", "--no-plots")
     deadline = time.monotonic() + 240
     while _done_rows(folder) < 1 and proc.poll() is None and time.monotonic() < deadline:
         time.sleep(0.2)
     assert proc.poll() is None
-    os.kill(proc.pid, signal.SIGINT)
+    os.kill(proc.pid, sig)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:  # finished before the signal landed: nothing to check but the table
-        pytest.skip("study finished before SIGINT")
+        pytest.skip("study finished before the signal")
     assert proc.returncode == 130, err.decode()
     assert b"Traceback" not in err
     rows = sweep.read_table(str(folder / "study.h5"))
@@ -248,3 +265,6 @@ def test_cli_sweep_sigint_keeps_finished_cases(tmp_path):
     assert done
     for r in done:
         assert archive.info(str(folder / "cases" / f"{r['case']}.h5"))["status"] == "complete"
+    for p in (folder / "cases").glob("*.h5"):  # cases cut short: readable, honestly interrupted
+        assert archive.info(str(p))["status"] in ("complete", "interrupted")
+    assert not list(folder.glob(".*.tmp")) and not list((folder / "cases").glob(".*.tmp"))
