@@ -481,8 +481,9 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
             client = Client(scheduler)
         else:
             n = int(workers or os.cpu_count() or 1)
+            # silence_logs CRITICAL: case errors are rows of the table; shutdown chatter after Ctrl-C is noise
             own_cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=40)
+                                       dashboard_address=None, silence_logs=50)
             client = Client(own_cluster)
     prov = dict(provenance or {}, study=study.name, study_file=study.source)
     futures = {}
