@@ -225,20 +225,15 @@ def test_cli_sweep_runs_on_a_local_cluster_and_plots(tmp_path):
     assert (tmp_path / "r" / "critical_map.png").exists()
 
 
-def test_unwritable_study_folder_is_exit_2(tmp_path, capsys):
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
+def test_unusable_study_folder_is_exit_2(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("a file where the study folder's parent should be")
     f = tmp_path / "u.yaml"
     f.write_text("base: {numerics: {cells: 10}}\nvary: {air.chamber_volume: [200, 300]}\n")
-    try:
-        if os.access(ro, os.W_OK):  # root ignores the mode
-            pytest.skip("running as root: cannot make a folder unwritable")
-        assert cli.main(["sweep", str(f), "-o", str(ro / "s")]) == 2
-        err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and err[0].startswith("dedae: error: -o")
-    finally:
-        ro.chmod(0o700)
+    assert cli.main(["sweep", str(f), "-o", str(blocker / "s")]) == 2  # even root cannot make a folder in a file
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dedae: error: -o") and "Traceback" not in err[0]
+    assert blocker.read_text().startswith("a file")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -148,6 +148,8 @@ def _critical_from_history(rec: Recorder, rate: float):
     voltage-driven when the Maxwell stress at the pole is a fair share of the elastic one,
     phi^2 l_pole^2 >= 0.05; this sets aside the creep of the inflation, which under a slow ramp
     happens at phi ~ K t_v with dV/dphi = (dV/dt)/K large but nothing to do with the voltage.
+    ``sharpness`` is the episode's dV/dphi over the mean dV/dphi since the start of the run: near 1 the
+    "critical voltage" marks a gradual rise (no instability), tens for a near-miss of a fold.
     A fold with no stable landing (runaway) counts as the snap-through. When such a creep episode
     accelerated (dV/dt rising 20% above its start: the balloon crept over a pressure hump, p0 above the
     long-time peak) before the critical voltage, the result says so (``after_creep_growth_t``/``_phi``):
@@ -186,6 +188,9 @@ def _critical_from_history(rec: Recorder, rate: float):
             if phi_i * phi_i * lmid[i] ** 2 >= 0.05:
                 growth = {"kind": "steepest_growth", "t": float(tmid[i]), "phi": float(phi_i),
                           "V": float(np.interp(tmid[i], t, V)), "dV_dphi": float(slope[i] / rate)}
+                # against the mean growth since the start: ~1 is a gradual rise, not an instability
+                mean = (growth["V"] - V[0]) / max(rate * (tmid[i] - t[0]), 1e-300)
+                growth["sharpness"] = float(growth["dV_dphi"] / mean) if mean > 0 else float("inf")
                 break
             if creep is None and pk > 1 and padded[pk] > max(1.0, 1.2 * slope[0]):  # creep that accelerates
                 creep = {"t": float(tmid[i]), "phi": float(phi_i), "V": float(np.interp(tmid[i], t, V))}

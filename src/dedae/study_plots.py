@@ -16,6 +16,7 @@ import numpy as np
 from dedae.plots import LABEL_PHI, _colors, _new_figure, _release, _save
 
 RATE = "voltage.rate"
+GRADUAL = 3.0  # steepest growth at most this many times the mean dV/dphi: a gradual rise, not an instability
 LABEL_KEY = {RATE: r"ramp rate $K$", "air.chamber_volume": r"$V_c/R^3$", "air.p0": r"$p_0R/\mu H$",
              "material.k": r"$k$ (equilibrium share)"}
 
@@ -61,6 +62,8 @@ def plot_critical_vs_rate(rows: list[dict], varied: list[str], path) -> str:
             snap = np.array([k == "snap_through" for k in kinds])
             ax.plot(K[snap], phi[snap], "o", color=color, ms=5)
             ax.plot(K[~snap], phi[~snap], "^", color=color, ms=5, mfc="none")
+            gradual = np.array([_num(members[i].get("critical_sharpness")) < GRADUAL for i in order])
+            ax.plot(K[gradual], phi[gradual], "s", color=color, ms=9, mfc="none", alpha=0.6)
             creep = np.array([math.isfinite(_num(members[i].get("creep_growth_phi"))) for i in order])
             ax.plot(K[creep], phi[creep], "x", color="0.25", ms=8)
             for col, ls in (("short_limit_phi", "--"), ("long_limit_phi", ":")):
@@ -75,6 +78,7 @@ def plot_critical_vs_rate(rows: list[dict], varied: list[str], path) -> str:
         ax.plot([], [], "ko", ms=5, label="snap-through")
         ax.plot([], [], "k^", ms=5, mfc="none", label="steepest growth (no fold)")
         ax.plot([], [], "x", color="0.25", ms=8, label="after a creep-driven growth at low voltage")
+        ax.plot([], [], "ks", ms=9, mfc="none", alpha=0.6, label=f"gradual rise (sharpness < {GRADUAL:g})")
         ax.legend(fontsize=7.5, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
         ax.grid(alpha=0.3, which="both")
         ax.set_title("critical voltage against ramp rate", fontsize=10)

@@ -52,6 +52,8 @@ COLUMNS = (
     ("critical_phi", "f", "critical voltage phi"),
     ("critical_t", "f", "time of the critical voltage"),
     ("critical_V", "f", "volume at the critical voltage"),
+    ("critical_sharpness", "f", "steepest growth: its dV/dphi over the mean dV/dphi since the start "
+                                "(near 1: a gradual rise, not an instability)"),
     ("creep_growth_phi", "f", "voltage of an accelerating creep (V past a pressure hump at little voltage) that "
                               "came before the critical voltage; empty when none"),
     ("snap_t", "f", "time of the first snap-through"),
@@ -323,7 +325,8 @@ def row_of(path: str) -> dict:
     c = d.get("critical")
     if c:
         row.update(critical_kind=c.get("kind", ""), critical_phi=c.get("phi"), critical_t=c.get("t"),
-                   critical_V=c.get("V"), creep_growth_phi=c.get("after_creep_growth_phi"))
+                   critical_V=c.get("V"), creep_growth_phi=c.get("after_creep_growth_phi"),
+                   critical_sharpness=c.get("sharpness"))
     snaps = [e for e in d["events"] if e["kind"] == "snap_through" and e["t"] > 0]
     if snaps:
         e = snaps[0]
