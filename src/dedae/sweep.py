@@ -172,8 +172,10 @@ def _limit_config(run: Config, limit: str) -> dict:
     d["curve"]["limit"] = limit
     d["voltage"].update(program="ramp", rate=1.0, phi_end=float(top))
     d["time"]["t_end"] = float(top)
+    if not isinstance(d["time"]["outputs"], (int, float)):  # explicit times belong to the ramp's clock
+        d["time"]["outputs"] = 101
     d["events"]["critical"] = "record"
-    return d
+    return load_config(d).data  # validated here, not on a worker
 
 
 def load_study(path_or_mapping, overrides: Iterable = (), folder: str | None = None) -> Study:
@@ -207,7 +209,7 @@ def load_study(path_or_mapping, overrides: Iterable = (), folder: str | None = N
         base = {}
     if isinstance(base, str):
         bp = Path(base)
-        if not bp.is_absolute() and not bp.exists():
+        if not bp.is_absolute() and (root / bp).exists():  # relative to the study file first
             bp = root / bp
         base = bp
     elif not isinstance(base, dict):
