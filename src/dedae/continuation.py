@@ -144,14 +144,18 @@ def fold_by_extrapolation(params, indicators) -> float:
     return b + lb2 * (b - a) / (la2 - lb2)
 
 
-def land(problem: Frozen, q_fold, V_max: float = 1e3) -> np.ndarray:
-    """Descent of G from a state at/just past a fold, leaving along the soft mode towards larger volume."""
-    g, K, u, gamma, p, V, _ = problem.terms(q_fold)
+def land(problem: Frozen, q_fold, V_max: float = 1e3, max_iter: int = 10000) -> np.ndarray:
+    """Descent of G from a state at/just past a fold, leaving along the soft mode downhill.
+
+    Past a saddle-node the gradient along the soft mode has one sign on the whole vanished branch, so
+    descent leaves along -sign(g . mode): towards larger volume under a rising voltage or relaxation, towards
+    smaller volume when the voltage falls (snap-back). Without a clear gradient: towards larger volume."""
+    g, K, u, gamma, p, V, ct = problem.terms(q_fold)
     mode = problem.soft_mode(K, u, gamma)
-    if mode @ u < 0:
+    if (mode @ g > 0) if not problem.balanced(g, ct, 1e-9) else (mode @ u < 0):
         mode = -mode
     scale = 0.02 * max(1.0, np.sqrt(np.mean(q_fold ** 2))) / max(1e-300, np.sqrt(np.mean(mode ** 2)))
-    q, _ = problem.descend(q_fold, push=scale * mode, V_max=V_max)
+    q, _ = problem.descend(q_fold, push=scale * mode, V_max=V_max, max_iter=max_iter)
     return q
 
 
