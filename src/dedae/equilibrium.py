@@ -267,12 +267,14 @@ class Frozen:
                 "lock": float(np.max(ct.resp.lock)), "potential": self.potential(q)}
 
 
-def inflate(membrane: Membrane, p0: float, phi: float = 0.0, zeta1=None, zeta2=None, steps: int = 24):
+def inflate(membrane: Membrane, p0: float, phi: float = 0.0, zeta1=None, zeta2=None, steps: int = 24,
+            V_max: float = np.inf, on_jump=None):
     """Inflate the flat membrane to pressure p0 (pump, pressure control) through stable states.
 
     Continuation in p from a spherical cap sized by the Foeppl-Hencky law (pole height ~ 0.66 (p/E)^(1/3),
     E = 3); each step is a descent from the previous state, so a snap during inflation is followed.
-    Returns (q, jumped) where ``jumped`` says whether the volume jumped on the way."""
+    Returns (q, jumped) where ``jumped`` says whether the volume jumped on the way; ``on_jump(p_prev, q_prev,
+    p, q)`` is called at each jump. A volume above V_max raises NoConvergence (a runaway)."""
     from dedae.loading import Pressure
 
     p_start = min(0.02, 0.5 * p0)
@@ -282,9 +284,12 @@ def inflate(membrane: Membrane, p0: float, phi: float = 0.0, zeta1=None, zeta2=N
     V_prev = None
     for p in pressures:
         prob = Frozen(membrane, Pressure(float(p)), phi, zeta1, zeta2)
-        q, _ = prob.descend(q)
+        q_prev = q
+        q, _ = prob.descend(q, V_max=V_max)
         V = membrane.volume(q)
         if V_prev is not None and V > 3.0 * V_prev + 1.0:
             jumped = True
-        V_prev = V
+            if on_jump is not None:
+                on_jump(float(p_prev), q_prev, float(p), q)
+        V_prev, p_prev = V, p
     return q, jumped

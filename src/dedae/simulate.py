@@ -76,6 +76,7 @@ class Recorder:
         self.step_t: list[float] = []
         self.step_V: list[float] = []
         self.step_pole: list[float] = []
+        self.step_phi: list[float] = []
         self.info: dict = {}
 
     def store(self, t, q, z1, z2, p, phi):
@@ -117,10 +118,49 @@ def _zeros(mem: Membrane):
     return np.zeros((nb, mem.grid.cells)), np.zeros((nb, mem.grid.cells))
 
 
+class InflationFailed(RuntimeError):
+    """The instantaneous inflation to p0 found no stable state (runaway past runaway_V or the Gent lock)."""
+
+
+def _inflation_snap(mem: Membrane, p_lo, q_lo, p_hi, V_max) -> Event:
+    """The snap of the pumped inflation over the first pressure peak: bisect the peak pressure between the
+    last state on the first branch (p_lo) and the first beyond the jump (p_hi), then land at the peak."""
+    V_lo = mem.volume(q_lo)
+    for _ in range(40):
+        if p_hi - p_lo <= 1e-7 * p_hi:
+            break
+        pm = 0.5 * (p_lo + p_hi)
+        try:
+            qm, _ = Frozen(mem, Pressure(pm)).descend(q_lo, V_max=V_max)
+        except (NoConvergence, InadmissibleState):
+            p_hi = pm
+            continue
+        if mem.volume(qm) > 3.0 * V_lo + 1.0:
+            p_hi = pm
+        else:
+            p_lo, q_lo, V_lo = pm, qm, mem.volume(qm)
+    prob = Frozen(mem, Pressure(p_hi))
+    st_b, st_a = prob.state(q_lo), prob.state(land(prob, q_lo, V_max=V_max))
+    return Event("snap_through", 0.0, 0.0, {
+        "stage": "inflation", "V_before": st_b["V"], "V_after": st_a["V"], "p_before": p_hi, "p_after": p_hi,
+        "pole_stretch_before": st_b["pole_stretch"], "pole_stretch_after": st_a["pole_stretch"],
+        "G_before": st_b["potential"], "G_after": st_a["potential"]})
+
+
 def _inflate(scene: Scene, mem: Membrane):
-    """Instantaneous inflation at xi = 1, phi = 0 to p0; returns q0, V0 and the gas of the run."""
+    """Instantaneous inflation at xi = 1, phi = 0 to p0; returns q0, V0, the gas of the run and the snaps
+    of the inflation (p0 above the first pressure peak). Raises InflationFailed when no stable state exists
+    below runaway_V and the Gent lock."""
     z1, z2 = _zeros(mem)
-    q0, jumped = inflate(mem, scene.p0, 0.0, z1, z2)
+    snaps = []
+
+    def on_jump(p_lo, q_lo, p_hi, q_hi):
+        snaps.append(_inflation_snap(mem, p_lo, q_lo, p_hi, scene.runaway_V))
+
+    try:
+        q0, _ = inflate(mem, scene.p0, 0.0, z1, z2, V_max=scene.runaway_V, on_jump=on_jump)
+    except (NoConvergence, InadmissibleState) as exc:
+        raise InflationFailed(f"no stable inflated state at p0 = {scene.p0:g} ({exc})") from None
     V0 = mem.volume(q0)
     if scene.air_control == "fixed":
         gas = FixedAir.through(scene.p0, V0, scene.chamber_volume, scene.p_atm, scene.kappa)
@@ -129,7 +169,32 @@ def _inflate(scene: Scene, mem: Membrane):
         gas = Pressure(hold)
         if hold != scene.p0:
             q0, _ = Frozen(mem, gas, 0.0, z1, z2).descend(q0)
-    return q0, V0, gas, jumped
+    return q0, V0, gas, snaps
+
+
+def _no_landing(exc, scene: Scene, when: str = ""):
+    """(event kind, status) for a snap-through whose landing was not found: a runaway (past runaway_V or
+    into the Gent lock) is a stop, a descent that did not converge a failure; the reason says which."""
+    text = str(exc)
+    where = f" {when}" if when else ""
+    if isinstance(exc, InadmissibleState) or "Gent lock" in text:
+        return "runaway", f"stopped: runaway{where} (no stable landing below the Gent lock)"
+    if text.startswith("runaway"):
+        return "runaway", f"stopped: runaway{where} (no stable landing below V = {scene.runaway_V:g})"
+    return "landing_failed", f"failed: no landing found after the snap-through{where} ({text})"
+
+
+def _inflation_failed(scene: Scene, mem: Membrane, exc) -> Result:
+    rec = Recorder(scene, mem, lambda p: Pressure(p))
+    rec.events.append(Event("runaway", 0.0, 0.0, {"stage": "inflation", "reason": str(exc)}))
+    return rec.result(f"stopped: runaway during the inflation ({exc})")
+
+
+def _note_inflation(rec: Recorder, snaps) -> None:
+    if snaps:
+        rec.events.extend(snaps)
+        rec.info["inflation"] = (f"snapped during inflation (p0 above the first pressure peak, "
+                                 f"p = {snaps[0].data['p_before']:.6g})")
 
 
 def _jump_event(t, phi, st_before, st_after, i_before, i_after, G_before, G_after) -> Event:
@@ -157,6 +222,8 @@ def _critical_from_history(rec: Recorder, rate: float):
     t = np.array(rec.step_t)
     V = np.array(rec.step_V)
     L = np.array(rec.step_pole)
+    # the voltage of each step (a table or a ramp held at phi_end is not rate * t); dV/dphi over the step
+    P = np.array(rec.step_phi) if len(rec.step_phi) == len(t) else rate * t
     growth = None
     if len(t) >= 3:
         dt = np.diff(t)
@@ -167,14 +234,17 @@ def _critical_from_history(rec: Recorder, rate: float):
         slope = np.diff(V)[ok] / dt[ok]
         tmid = 0.5 * (t[1:][ok] + t[:-1][ok])
         lmid = 0.5 * (L[1:][ok] + L[:-1][ok])
+        pmid = 0.5 * (P[1:][ok] + P[:-1][ok])
+        dphi = np.diff(P)[ok]
         padded = np.concatenate([[0.0], slope])
         peaks, props = find_peaks(padded, prominence=0.0)
         for pk, pr in zip(peaks, props["prominences"]):
             i = pk - 1
-            phi_i = rate * tmid[i]
-            if padded[pk] > 0 and pr >= 0.5 * padded[pk] and phi_i * phi_i * lmid[i] ** 2 >= 0.05:
+            phi_i = pmid[i]
+            if (padded[pk] > 0 and pr >= 0.5 * padded[pk] and phi_i * phi_i * lmid[i] ** 2 >= 0.05
+                    and dphi[i] > 0):  # growth while the voltage rises (not at a held or falling voltage)
                 growth = {"kind": "steepest_growth", "t": float(tmid[i]), "phi": float(phi_i),
-                          "V": float(np.interp(tmid[i], t, V)), "dV_dphi": float(slope[i] / rate)}
+                          "V": float(np.interp(tmid[i], t, V)), "dV_dphi": float(slope[i] * dt[ok][i] / dphi[i])}
                 break
     # growth that culminates in a fold (dV/dt ~ 1/sqrt(t* - t) just before it) belongs to the snap
     if snap is not None and (growth is None or growth["phi"] >= snap["phi"] - 2e-3):
@@ -188,12 +258,17 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
     if mat.n_branches == 0:
         return run_quasistatic(scene, progress, checkpoint, should_stop)
     mem = Membrane(scene.grid, mat)
-    q, V0, gas, inflation_jump = _inflate(scene, mem)
+    try:
+        q, V0, gas, inflation_snaps = _inflate(scene, mem)
+    except InflationFailed as exc:
+        return _inflation_failed(scene, mem, exc)
     rec = Recorder(scene, mem, lambda p: gas)
     rec.info.update(_gas_info(scene, V0, gas))
     rec.info["program"] = scene.voltage.kind
-    if inflation_jump:
-        rec.info["inflation"] = "snapped during inflation (p0 above the first pressure peak)"
+    _note_inflation(rec, inflation_snaps)
+    if mat.k <= 0:
+        rec.info["long_time"] = ("no equilibrium spring (k = 0): the membrane is a fluid at long times and has no "
+                                 "long-time equilibrium; it creeps until the gas or the Gent lock stops it")
     z1, z2 = _zeros(mem)
     X_mid = scene.grid.X_mid
     voltage = scene.voltage
@@ -206,8 +281,9 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
         try:
             q, jumps, _, _ = follow_voltage(prob, q, phi0, V_max=scene.runaway_V)
         except (NoConvergence, InadmissibleState) as exc:
-            rec.events.append(Event("runaway", 0.0, phi0, {"reason": str(exc)}))
-            return rec.result(f"stopped: runaway at switch-on ({exc})")
+            kind, status = _no_landing(exc, scene, "at switch-on")
+            rec.events.append(Event(kind, 0.0, phi0, {"reason": str(exc)}))
+            return rec.result(status)
         for jmp in jumps:
             ib = rec.store(0.0, jmp.before, z1, z2, jmp.state_before["p"], jmp.phi)
             ia = rec.store(0.0, jmp.after, z1, z2, jmp.state_after["p"], jmp.phi)
@@ -217,6 +293,8 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
     t = 0.0
     if scene.snap == "stop" and rec.events:
         rec.store(0.0, q, z1, z2, p, phi0)
+        if all(e.data.get("stage") == "inflation" for e in rec.events):
+            return rec.result("stopped: snap_through (during the inflation)")
         return rec.result("stopped: snap_through")
     k_out = 0
     if outputs[0] <= 0.0:
@@ -311,6 +389,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
             rec.step_t.append(t)
             rec.step_V.append(mem.volume(q))
             rec.step_pole.append(mem.pole_stretch(q))
+            rec.step_phi.append(voltage(t))
             if progress is not None:
                 progress(t, scene.t_end, len(rec.events))
             if checkpoint is not None and _time.perf_counter() - last_flush > scene.flush_seconds:
@@ -349,9 +428,9 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                     q_after = land(frozen, q, V_max=scene.runaway_V)
                 except (NoConvergence, InadmissibleState) as exc:
                     rec.store(t, q, z1, z2, p, phi)
-                    rec.events.append(Event("runaway", t_fold, phij, {"reason": str(exc)}))
-                    return rec.result("stopped: runaway (no stable landing below the Gent lock)",
-                                      critical=_critical_from_history(rec, voltage.rate))
+                    kind, status = _no_landing(exc, scene)
+                    rec.events.append(Event(kind, t_fold, phij, {"reason": str(exc)}))
+                    return rec.result(status, critical=_critical_from_history(rec, voltage.rate))
                 st_b = frozen.state(q)
                 st_a = frozen.state(q_after)
                 if abs(st_a["V"] - st_b["V"]) < 1e-3 * max(1.0, st_b["V"]) or st_a["potential"] > st_b["potential"]:
@@ -414,16 +493,25 @@ def run_quasistatic(scene: Scene, progress=None, checkpoint=None, should_stop=No
     short = scene.material.short_time()
     if short.n_branches:
         raise ValueError("quasistatic analysis needs a hyperelastic membrane (material.k = 1) or equal Jlim")
-    q, V0, gas, inflation_jump = _inflate(scene, Membrane(scene.grid, short))
+    try:
+        q, V0, gas, inflation_snaps = _inflate(scene, Membrane(scene.grid, short))
+    except InflationFailed as exc:
+        return _inflation_failed(scene, Membrane(scene.grid, short), exc)
     mat = short if scene.curve_limit == "short" else scene.material.long_time()
     if mat.k <= 0:
         raise ValueError("the long-time limit of a membrane with no equilibrium spring (k = 0) is a fluid")
     mem = Membrane(scene.grid, mat)
-    if mat is not short:
-        q, _ = Frozen(mem, gas, 0.0).descend(q, V_max=scene.runaway_V)  # full relaxation at phi = 0
     rec = Recorder(scene, mem, lambda p: gas)
     rec.info.update(_gas_info(scene, V0, gas))
     rec.info["program"] = scene.voltage.kind
+    _note_inflation(rec, inflation_snaps)
+    if mat is not short:
+        try:
+            q, _ = Frozen(mem, gas, 0.0).descend(q, V_max=scene.runaway_V)  # full relaxation at phi = 0
+        except (NoConvergence, InadmissibleState) as exc:
+            kind, status = _no_landing(exc, scene, "in the long-time relaxation at phi = 0")
+            rec.events.append(Event(kind, 0.0, 0.0, {"reason": str(exc)}))
+            return rec.result(status)
     vp = scene.voltage
     # the voltage path as a list of (t, phi) nodes; time only labels states in a quasi-static run
     if vp.kind == "constant":
@@ -438,6 +526,8 @@ def run_quasistatic(scene: Scene, progress=None, checkpoint=None, should_stop=No
     rec.store(0.0, q, z1, z2, float(gas.pressure(mem.volume(q))), 0.0)
     prob = Frozen(mem, gas, 0.0, z1, z2)
     status = "complete"
+    if scene.snap == "stop" and inflation_snaps:
+        return rec.result("stopped: snap_through (during the inflation)")
 
     def t_of(phi, seg):
         (ta, pa), (tb, pb) = seg
@@ -460,6 +550,7 @@ def run_quasistatic(scene: Scene, progress=None, checkpoint=None, should_stop=No
             rec.step_t.append(t)
             rec.step_V.append(st["V"])
             rec.step_pole.append(st["pole_stretch"])
+            rec.step_phi.append(phi)
             rows.append(st)
             if progress is not None:
                 progress(t, path[-1][0], len(rec.events))
@@ -468,8 +559,8 @@ def run_quasistatic(scene: Scene, progress=None, checkpoint=None, should_stop=No
             q, jumps, points, prob = follow_voltage(prob, q, target, dphi=0.004, on_point=on_point,
                                                     V_max=scene.runaway_V)
         except (NoConvergence, InadmissibleState) as exc:
-            rec.events.append(Event("runaway", rec.t[-1], prob.phi, {"reason": str(exc)}))
-            status = "stopped: runaway (no stable landing below the Gent lock)"
+            kind, status = _no_landing(exc, scene)
+            rec.events.append(Event(kind, rec.t[-1], prob.phi, {"reason": str(exc)}))
             break
         for jmp in jumps:
             tj = t_of(jmp.phi, seg)
