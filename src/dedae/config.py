@@ -523,6 +523,13 @@ def _consistency(d: dict) -> None:
                 "material.branches",
                 f"shares sum to {total:.12g} but 1 - material.k = {1.0 - mat['k']:.12g}",
                 "branch shares summing to 1 - material.k (material.k is the equilibrium share)")
+    if d["analysis"] in ("quasistatic", "curve") and d["curve"]["limit"] == "long" and mat["k"] == 0:
+        raise ConfigError("material.k", "0 leaves no equilibrium spring: the long-time limit (curve.limit: long) "
+                          "is a fluid with no equilibrium", "material.k > 0 for curve.limit long (or curve.limit "
+                          "short, or analysis transient)")
+    if d["analysis"] == "quasistatic" and any(b["jlim"] != mat["jlim"] for b in mat["branches"] or ()):
+        raise ConfigError("material.branches", "a branch with its own jlim keeps dashpot states, which a "
+                          "quasistatic path has not", "branches with jlim = material.jlim, or analysis transient")
     if volt["program"] == "table" and volt["table"] is None:
         raise ConfigError("voltage.table", "missing, but voltage.program is 'table'",
                           "a list of [t, phi] pairs with strictly increasing t >= 0 and phi >= 0")
