@@ -173,7 +173,13 @@ def cmd_run(args) -> int:
         stop.restore()
     if stop.stop and not str(result.status).startswith(("failed", "interrupted")):
         result = dataclasses.replace(result, status="interrupted")
-    archive.write(result, path, cfg.yaml, prov)
+    try:
+        archive.write(result, path, cfg.yaml, prov)
+    except OSError as e:  # disk full, folder removed or made read-only during the run: say so, no traceback
+        kept = " (the file already there, e.g. a checkpoint, is left as it was)" if os.path.exists(path) else ""
+        print(f"dedae: error: {path}: archive not written ({e.strerror or e}){kept}; the run ended "
+              f"{result.status}", file=sys.stderr)
+        return EXIT_FAILED
     if not args.quiet:
         n = len(result.events)
         print(f"{path}: {result.status} ({n} event{'s' if n != 1 else ''})")
