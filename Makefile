@@ -24,6 +24,9 @@ test: $(STAMP)
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -q -m slow
 
+hard: $(STAMP)
+	$(BIN)/python -m pytest -q -m hard
+
 figures: $(STAMP)
 	$(BIN)/python -m dedae.figures outputs/figures
 
