@@ -362,15 +362,21 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
         def jacfn(tt, yy, yyp, res, cj, JJ):
             dae.jacobian_csc(tt, yy, cj, JJ)
 
+        # stop requests are honoured before a solver exists or after it has stepped: a SuperLU_MT solver
+        # freed before its first step (no factorisation yet) crashes the interpreter (sksundae 1.2)
+        if should_stop is not None and should_stop():
+            return rec.result("interrupted", critical=_critical_from_history(rec, voltage.rate))
         solver = _make_ida(scene, dae, eventsfn, jacfn)
         solver.init_step(t, y0, yp0)
         restart = False
+        first = True
         while not restart:
-            if should_stop is not None and should_stop():
+            if not first and should_stop is not None and should_stop():
                 return rec.result("interrupted", critical=_critical_from_history(rec, voltage.rate))
-            if rec.steps >= scene.max_steps:
+            if not first and rec.steps >= scene.max_steps:
                 return rec.result(f"failed: more than {scene.max_steps} steps",
                                   critical=_critical_from_history(rec, voltage.rate))
+            first = False
             t_next = outputs[k_out] if k_out < len(outputs) else scene.t_end
             for b in breaks:
                 if t < b < t_next:
