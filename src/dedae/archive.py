@@ -141,9 +141,15 @@ def write(result: Result, path, config_yaml: str, provenance_extra: dict | None 
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
     os.close(fd)
     try:
-        with h5py.File(tmp, "w") as f:
+        # built in memory, then written with plain file I/O: a full disk is then a clean OSError, not an HDF5
+        # library failure half-way through (which leaves HDF5 objects that crash the interpreter at exit)
+        with h5py.File(tmp, "w", driver="core", backing_store=False) as f:
             _write_into(f, result, config_yaml, provenance_extra or {})
-        with open(tmp, "rb+") as fh:
+            f.flush()
+            image = f.id.get_file_image()
+        with open(tmp, "wb") as fh:
+            fh.write(image)
+            fh.flush()
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
