@@ -264,6 +264,14 @@ def _show(v) -> str:
     return repr(v) if not isinstance(v, (dict, list)) else _tname(v)
 
 
+def _key_text(path) -> str:
+    """A key as the error line shows it: quoted when it is empty, has blanks or unprintable characters."""
+    text = str(path)
+    if text and text.isprintable() and not any(c.isspace() or c in ";'\"" for c in text):
+        return text
+    return repr(text)
+
+
 def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -489,7 +497,7 @@ def _merge(dst: dict, src: dict, schema: dict, prefix: str) -> None:
         path = f"{prefix}{k}"
         if not isinstance(k, str) or k not in schema:
             here = ", ".join(prefix + s for s in schema)
-            raise ConfigError(str(path), f"unknown key{_suggest(str(path))}", here)
+            raise ConfigError(_key_text(path), f"unknown key{_suggest(str(path))}", here)
         if isinstance(schema[k], dict):
             if v is None:
                 continue
