@@ -467,3 +467,34 @@ def test_viscoelastic_up_and_down_is_hysteretic(tmp_path):
         assert down > 1.1 * up  # a loop far wider than the space error at N = 16 (~1 %)
     # the critical voltage of a table program is a voltage of the table (not rate * t)
     assert 0 < res.critical["phi"] <= 0.13
+
+
+def test_a_landing_that_does_not_converge_is_a_failure_not_a_runaway(tmp_path, monkeypatch, capsys):
+    """A descent that finds no minimum (e.g. near zero gauge pressure, where the membrane goes slack) is not
+    evidence of a runaway: the status says 'failed: no landing found', exit 1, the archive is written."""
+    from dedae.equilibrium import NoConvergence
+
+    def stuck(problem, q, V_max=1e3, max_iter=10000):
+        raise NoConvergence("descent: too many iterations")
+
+    monkeypatch.setattr(simulate, "land", stuck)
+    f = tmp_path / "fig9.yaml"
+    f.write_text("voltage: {phi: 0.12}\nair: {chamber_volume: 275}\nnumerics: {cells: 10}\n"
+                 "time: {t_end: 0.5, outputs: 3}\n")
+    assert cli.main(["run", str(f), "-o", str(tmp_path / "f.h5"), "--quiet"]) == 1
+    d = archive.info(tmp_path / "f.h5")
+    assert d["status"] == "failed: no landing found after the snap-through (descent: too many iterations)"
+    assert d["events"][-1]["kind"] == "landing_failed" and 0.2 < d["events"][-1]["t"] < 0.5
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_critical_voltage_of_a_table_program_is_a_table_voltage(tmp_path):
+    """A table program without a snap (k = 1, Vc = 275, phi up to 0.15 and back): the steepest growth is
+    reported at a voltage of the path (it was rate * t = t before, up to 2 here)."""
+    res, _ = run_archived(tmp_path, "tab", {"material": {"k": 1.0}, "air": {"chamber_volume": 275.0},
+                                            "numerics": {"cells": 12}, "time": {"t_end": 2.0, "outputs": 3},
+                                            "voltage": {"program": "table", "table": [[0, 0], [1, 0.15], [2, 0]]}})
+    assert res.status == "complete" and not snaps(res)
+    c = res.critical
+    assert c["kind"] == "steepest_growth" and 0.1 < c["phi"] <= 0.15 and c["t"] <= 1.0
+    assert c["dV_dphi"] > 0
