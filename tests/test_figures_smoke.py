@@ -11,7 +11,8 @@ from dedae import figures
 from dedae.config import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIGS = sorted((ROOT / "configs").glob("*.yaml"))
+CONFIGS = sorted(p for p in (ROOT / "configs").glob("*.yaml") if not p.stem.startswith("study_"))
+STUDIES = sorted((ROOT / "configs").glob("study_*.yaml"))
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 COARSE = ("numerics.cells=16", "time.outputs=11", "time.t_end=1.0")
 
@@ -22,6 +23,15 @@ def test_there_is_a_scene_per_paper_figure():
         assert any(s.startswith(prefix) for s in stems), prefix
     assert len([s for s in stems if s.startswith("fig04_")]) == 5
     assert len([s for s in stems if s.startswith("fig09_")]) == 4
+
+
+@pytest.mark.parametrize("path", STUDIES, ids=lambda p: p.stem)
+def test_study_loads_and_validates(path):
+    from dedae.sweep import load_study
+
+    st = load_study(path)
+    assert st.name == path.stem and len(st.runs()) >= 4
+    assert all(c.role in ("run", "short_limit", "long_limit") for c in st.cases)
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])

@@ -151,6 +151,11 @@ def cmd_run(args) -> int:
     try:
         result = job.run_to_archive(cfg, path, prov, progress=progress, should_stop=stop,
                                     warn=lambda text: print(f"dedae: warning: {text}", file=sys.stderr))
+    except job.FinalWriteError as e:  # disk full, folder removed or made read-only during the run: no traceback
+        kept = " (the file already there, e.g. a checkpoint, is left as it was)" if os.path.exists(path) else ""
+        print(f"dedae: error: {path}: archive not written ({e.strerror or e}){kept}; the run ended "
+              f"{e.result.status}", file=sys.stderr)
+        return EXIT_FAILED
     finally:
         progress.close()
         stop.restore()

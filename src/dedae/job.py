@@ -14,6 +14,14 @@ from dedae import archive
 from dedae.result import Result
 
 
+class FinalWriteError(OSError):
+    """The run finished but its archive could not be written (disk full, folder gone): ``result`` is the run."""
+
+    def __init__(self, err: OSError, result: Result):
+        super().__init__(err.errno, err.strerror or str(err))
+        self.result = result
+
+
 def run_to_archive(cfg, path: str, provenance: dict, progress=None, should_stop=None, warn=None) -> Result:
     """Run ``cfg`` (a dedae.config.Config) and write its archive to ``path``; returns the Result.
 
@@ -39,5 +47,8 @@ def run_to_archive(cfg, path: str, provenance: dict, progress=None, should_stop=
     result = api.run(cfg, progress=progress, checkpoint=checkpoint, should_stop=should_stop)
     if should_stop is not None and should_stop() and not str(result.status).startswith(("failed", "interrupted")):
         result = dataclasses.replace(result, status="interrupted")
-    archive.write(result, path, cfg.yaml, provenance)
+    try:
+        archive.write(result, path, cfg.yaml, provenance)
+    except OSError as e:
+        raise FinalWriteError(e, result) from e
     return result
