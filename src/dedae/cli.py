@@ -320,6 +320,10 @@ def cmd_sweep(args) -> int:
                             force=args.force,
                             progress=progress, provenance={"command": " ".join(["dedae", *args._argv]),
                                                            "cwd": os.getcwd()})
+    except OSError as e:  # the study table could not be written (disk full, folder gone): case archives stay
+        print(f"dedae: error: {study.folder}: study table not written ({e.strerror or e}); finished case "
+              f"archives are kept in {os.path.join(study.folder, 'cases')}", file=sys.stderr)
+        return EXIT_FAILED
     finally:
         signal.signal(signal.SIGTERM, old)
         if show and _isatty(sys.stderr):
