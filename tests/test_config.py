@@ -216,3 +216,45 @@ def test_validation_never_mutates_input():
     raw = {"voltage": {"phi": 0.1}}
     load_config(raw, ["voltage.phi=0.2"])
     assert raw == {"voltage": {"phi": 0.1}}
+
+
+# ------------------------------------------------------------------ explicit keys and numerics.accuracy
+
+def test_explicit_keys_are_recorded_from_file_mapping_and_set(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("numerics: {cells: 60}\nvoltage: {phi: 0.1}\n")
+    cfg = load_config(f, ["numerics.rtol=1e-5"])
+    assert {"numerics.cells", "voltage.phi", "numerics.rtol"} <= cfg.explicit
+    assert not cfg.is_explicit("numerics.atol") and cfg.is_explicit("numerics.cells")
+    # a reloaded Config keeps what its user set (its data is resolved: every key is present)
+    again = load_config(cfg, [("output.archive", "x.h5")])
+    assert again.explicit == cfg.explicit | {"output.archive"}
+    assert load_config({}).explicit == frozenset()
+
+
+def test_accuracy_picks_cells_and_rtol_but_explicit_keys_win(tmp_path):
+    from dedae.api import accuracy_settings, scene_from
+
+    auto = accuracy_settings(1e-4)
+    sc = scene_from(load_config({"numerics": {"accuracy": 1e-4}}))
+    assert (sc.grid.cells, sc.rtol, sc.atol) == (auto.cells, auto.rtol, auto.atol)
+    sc = scene_from(load_config({"numerics": {"accuracy": 1e-4, "cells": 37}}))
+    assert sc.grid.cells == 37 and sc.rtol == auto.rtol
+    sc = scene_from(load_config({"numerics": {"accuracy": 1e-4}}, ["numerics.rtol=3e-7"]))
+    assert sc.grid.cells == auto.cells and sc.rtol == 3e-7
+    # an explicit value equal to the default is still explicit
+    sc = scene_from(load_config({"numerics": {"accuracy": 1e-4, "cells": 100}}))
+    assert sc.grid.cells == 100
+    # without accuracy, the config's numerics as they are
+    sc = scene_from(load_config({}))
+    assert (sc.grid.cells, sc.rtol, sc.atol) == (100, 1e-6, 1e-8)
+
+
+def test_accuracy_maps_monotonically():
+    from dedae.api import accuracy_settings
+
+    accs = [0.09, 3e-2, 1e-2, 1e-3, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7]
+    picks = [accuracy_settings(a) for a in accs]
+    for a, b in zip(picks[:-1], picks[1:]):
+        assert b.cells >= a.cells and b.rtol <= a.rtol and b.atol <= a.atol
+    assert picks[-1].cells > picks[0].cells and picks[-1].rtol < picks[0].rtol

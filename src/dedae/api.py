@@ -6,6 +6,8 @@ for; ``equilibria(...)`` lists every equilibrium at a pressure and voltage.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from dedae.grid import Grid
@@ -46,17 +48,22 @@ def scene_from(config) -> Scene:
     ev = cfg["events"]
     cur = cfg.get("curve", {})
     num = cfg["numerics"]
-    cells = num.get("cells")
-    rtol = num.get("rtol")
+    cells, rtol, atol = num.get("cells"), num.get("rtol"), num["atol"]
     if num.get("accuracy") is not None:
-        cells, rtol = accuracy_settings(float(num["accuracy"]), cells, rtol)
+        # the accuracy picks what the user left at its default; an explicit cells/rtol/atol wins
+        # (a plain dict carries no record of what was explicit: the accuracy then picks all three)
+        given = config.is_explicit if hasattr(config, "is_explicit") else (lambda key: False)
+        auto = accuracy_settings(float(num["accuracy"]))
+        cells = cells if given("numerics.cells") else auto.cells
+        rtol = rtol if given("numerics.rtol") else auto.rtol
+        atol = atol if given("numerics.atol") else auto.atol
     return Scene(
         name=str(cfg.get("name") or "run"), analysis=cfg["analysis"], material=material_from(cfg),
         grid=grid_from(cfg, cells), air_control=air["control"], p0=float(air["p0"]),
         chamber_volume=float(air["chamber_volume"]), p_atm=float(air["p_atm"]),
         kappa=float(air.get("adiabatic_exponent", 1.0)),
         pressure_hold=None if air.get("pressure") is None else float(air["pressure"]),
-        voltage=voltage, t_end=t_end, outputs=outputs, rtol=float(rtol), atol=float(num["atol"]),
+        voltage=voltage, t_end=t_end, outputs=outputs, rtol=float(rtol), atol=float(atol),
         linear_solver=num.get("linear_solver", "sparse"), max_steps=int(num.get("max_steps", 200000)),
         snap=ev["snap_through"], hoop=ev["hoop_compression"],
         breakdown_field=None if ev.get("breakdown_field") is None else float(ev["breakdown_field"]),
@@ -67,12 +74,31 @@ def scene_from(config) -> Scene:
     )
 
 
-def accuracy_settings(accuracy: float, cells, rtol):
-    """Pick N and rtol for a requested relative error in V from the measured error model of scene S1
-    (``dedae bench``: max relative error of V(t) ~ 2.4 / N^2 on the graded grid, time error far below it
-    at rtol <= accuracy / 10). Measured on S1 only; other scenes may need more cells."""
-    n = int(np.clip(np.ceil(np.sqrt(2.4 / accuracy)), 20, 4000))
-    return n, min(1e-3, 0.1 * accuracy)
+@dataclass(frozen=True)
+class AccuracySettings:
+    cells: int
+    rtol: float
+    atol: float
+
+
+#: Measured error model of the graded grid (``dedae bench``, section "accuracy"): the largest relative
+#: error of V(t) (and of the pole stretch) is about C_SPACE / N^2 from the space discretisation (second
+#: order, SPEC 2) plus a time error below it once rtol <= RTOL_SHARE * accuracy. C_SPACE is the larger of
+#: the constants measured on S1 (constant voltage, snap) and S2 (ramp to the critical voltage).
+C_SPACE = 2.4
+RTOL_SHARE = 0.1
+MIN_CELLS, MAX_CELLS = 20, 4000
+
+
+def accuracy_settings(accuracy: float) -> AccuracySettings:
+    """N, rtol and atol for a requested relative error ``accuracy`` in V (numerics.accuracy).
+
+    N = ceil(sqrt(C_SPACE / accuracy)) cells and rtol = RTOL_SHARE accuracy (atol = 1e-2 rtol: the states
+    are O(1)). Monotone: a smaller accuracy never gives fewer cells or a
+    looser tolerance."""
+    n = int(np.clip(np.ceil(np.sqrt(C_SPACE / accuracy)), MIN_CELLS, MAX_CELLS))
+    rtol = min(1e-3, RTOL_SHARE * accuracy)
+    return AccuracySettings(n, rtol, 1e-2 * rtol)
 
 
 def run(config, progress=None, checkpoint=None, should_stop=None):

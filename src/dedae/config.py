@@ -138,6 +138,14 @@ class Config:
     name: str
     source: str | None = None
     overrides: tuple = field(default_factory=tuple)
+    #: dotted keys the user set (in the file or mapping, or by ``--set``), as opposed to defaults; lets
+    #: ``numerics.accuracy`` pick N and rtol without overriding an explicit ``numerics.cells``/``rtol``
+    explicit: frozenset = field(default_factory=frozenset)
+
+    def is_explicit(self, key: str) -> bool:
+        """True when ``key`` (or a section above it) was given by the user rather than defaulted."""
+        parts = key.split(".")
+        return any(".".join(parts[: i + 1]) in self.explicit for i in range(len(parts)))
 
     def get(self, key: str, default: Any = KeyError):
         node: Any = self.data
@@ -166,13 +174,16 @@ def load_config(path_or_mapping, overrides: Iterable = ()) -> Config:
     if isinstance(path_or_mapping, Config):
         raw = copy.deepcopy(path_or_mapping.data)
         source, stem = path_or_mapping.source, path_or_mapping.name
+        explicit = set(path_or_mapping.explicit)  # its data is resolved: only what its user set counts
     elif isinstance(path_or_mapping, Mapping):
         raw = copy.deepcopy(dict(path_or_mapping))
         stem = DEFAULT_NAME
+        explicit = set(_given(raw))
     elif isinstance(path_or_mapping, (str, os.PathLike)):
         p = Path(path_or_mapping)
         source, stem = str(p), p.stem
         raw = _read_file(p)
+        explicit = set(_given(raw))
     else:
         raise ConfigError("config", f"cannot use a {type(path_or_mapping).__name__} as a config",
                           "a YAML file path or a mapping")
@@ -181,9 +192,29 @@ def load_config(path_or_mapping, overrides: Iterable = ()) -> Config:
     for item in overrides:
         key, value = _parse_override(item)
         _set_path(raw, key, value)
+        explicit.add(key)
 
     data = _resolve(raw, stem)
-    return Config(data=data, yaml=dump_yaml(data), name=data["name"], source=source, overrides=overrides)
+    return Config(data=data, yaml=dump_yaml(data), name=data["name"], source=source, overrides=overrides,
+                  explicit=frozenset(explicit))
+
+
+def _given(raw, schema=DEFAULTS, prefix="") -> list[str]:
+    """Dotted paths of the values present in a raw (user) mapping; a null section sets nothing."""
+    out = []
+    if not isinstance(raw, Mapping):
+        return out
+    for k, v in raw.items():
+        path = f"{prefix}{k}"
+        sub = schema.get(k) if isinstance(schema, dict) and isinstance(k, str) else None
+        if isinstance(sub, dict):
+            if isinstance(v, Mapping):
+                out.extend(_given(v, sub, path + "."))
+            elif v is not None:
+                out.append(path)  # not a section: _merge reports it
+        else:
+            out.append(path)
+    return out
 
 
 def _read_file(p: Path) -> dict:
