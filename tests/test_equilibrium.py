@@ -295,3 +295,25 @@ def test_newton_converges_quadratically(gas_kind):
     ratios = np.log(big[1:]) / np.log(big[:-1])
     assert len(ratios) >= 1 and np.all(ratios[-2:] > 1.6), res
     np.testing.assert_allclose(q, q_eq, atol=1e-8)
+
+
+@pytest.mark.parametrize("control", ["fixed", "pressure"])
+def test_warm_indicator_equals_the_exact_one_along_a_path(control):
+    """The warm-started indicator (certified shifted inverse iteration) gives the banded eigensolver's
+    value on every state of a load path, including an indefinite K stabilised by the gas (fixed air)."""
+    from dedae.equilibrium import IndicatorWarmStart
+
+    mat = Material.paper(1.0)
+    mem = Membrane(Grid.graded(30), mat)
+    q, _ = inflate(mem, 1.9)
+    V0 = mem.volume(q)
+    gas = FixedAir.through(1.9, V0, 275.0) if control == "fixed" else Pressure(1.0)
+    warm = IndicatorWarmStart()
+    qq = q if control == "fixed" else inflate(mem, 1.0)[0]
+    for phi in np.linspace(0.0, 0.12, 13):
+        prob = Frozen(mem, gas, float(phi))
+        qq = prob.newton(qq)
+        g, K, u, gamma, p, V, ct = prob.terms(qq)
+        exact = prob.indicator(K, u, gamma)
+        assert prob.indicator(K, u, gamma, warm) == pytest.approx(exact, rel=1e-9, abs=1e-12)
+    assert warm.fast >= 10  # the warm path did the work, the exact one only seeded it

@@ -25,6 +25,21 @@ class NoConvergence(RuntimeError):
 
 
 @dataclass
+class IndicatorWarmStart:
+    """The last smallest eigenpair of a trajectory (mutable, one per run): the warm start of
+    :meth:`Frozen.indicator`. ``fast``/``exact`` count the evaluations of each kind (bench statistics)."""
+
+    value: float = np.nan
+    vector: np.ndarray | None = None
+    change: float = 0.0  # |change| of the value at the last warm evaluation: sizes the next shift
+    fast: int = 0
+    exact: int = 0
+
+    def reset(self) -> None:
+        self.value, self.vector, self.change = np.nan, None, 0.0
+
+
+@dataclass
 class Frozen:
     """The equilibrium problem at frozen dashpot log-stretches (zeta1, zeta2), voltage phi and a gas."""
 
@@ -90,7 +105,103 @@ class Frozen:
         vals = np.concatenate([mem.hessian_values(K_local), -u, border, [corner]])
         return sp.csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
 
-    def indicator(self, K_local, u, gamma) -> float:
+    def indicator(self, K_local, u, gamma, warm: IndicatorWarmStart | None = None) -> float:
+        """Smallest eigenvalue of M^-1/2 (K + gamma u u^T) M^-1/2 (SPEC 1: the snap-through indicator).
+
+        Without ``warm``: the banded eigensolver and the secular equation (:meth:`indicator_exact`).
+        With ``warm`` (the eigenpair of the previous state of a trajectory): certified shifted inverse
+        iteration (:meth:`_indicator_warm`), O(N) per call where the banded eigensolver is O(N^2) in
+        scipy (it allocates an N x N work matrix); the same eigenvalue to ~1e-10 relative. Any doubt
+        (no certified shift, slow convergence) falls back to the exact path, which also seeds ``warm``."""
+        if warm is None:
+            return self.indicator_exact(K_local, u, gamma)
+        if warm.vector is not None and len(warm.vector) == self.membrane.n and np.isfinite(warm.value):
+            lam = self._indicator_warm(K_local, u, gamma, warm)
+            if lam is not None:
+                warm.fast += 1
+                return lam
+        lam = self.indicator_exact(K_local, u, gamma)
+        warm.exact += 1
+        # seed the eigenvector: shifted just below the known eigenvalue, inverse iteration converges at once
+        shift = lam - 1e-3 * max(abs(lam), 1e-6)
+        seeded = self._inverse_iteration(K_local, u, gamma, shift, np.ones(self.membrane.n), lam)
+        if seeded is not None and abs(seeded[0] - lam) <= 1e-8 * max(1.0, abs(lam)):
+            warm.value, warm.vector = lam, seeded[1]
+        else:
+            warm.reset()
+        return lam
+
+    def _shifted(self, K_local, shift):
+        """M^-1/2 K M^-1/2 - shift (CSC) and its no-pivot LU: the LDL^T factorisation, whose pivots
+        give the inertia (Sylvester), and whose solves give the inverse iteration."""
+        mem = self.membrane
+        B = mem.scaled_csc(K_local, shift)
+        lu = spla.splu(B, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        if not np.array_equal(lu.perm_r, mem.identity_perm):  # a pivot was exchanged: no inertia
+            raise np.linalg.LinAlgError("pivoting in the shifted factorisation")
+        return B, lu
+
+    def _inverse_iteration(self, K_local, u, gamma, shift, v0, guess, max_iter: int = 25):
+        """Smallest eigenpair of A = M^-1/2 (K + gamma u u^T) M^-1/2 by inverse iteration with a shift
+        certified below it: A - shift is positive definite (Haynsworth inertia of the bordered matrix:
+        neg(A - s) = neg(B) - 1 + [1 + gamma u^T B^-1 u > 0], B = K - s, gamma > 0), so the iteration
+        converges to the smallest eigenvalue and to no other. Returns (value, unit vector) or None."""
+        mem = self.membrane
+        d = 1.0 / np.sqrt(mem.mass)
+        try:
+            B, lu = self._shifted(K_local, shift)
+        except (RuntimeError, np.linalg.LinAlgError):
+            return None
+        neg = int(np.count_nonzero(lu.U.diagonal() < 0.0))
+        ut = u * d
+        if gamma > 0.0:
+            w = lu.solve(ut)
+            s = 1.0 + gamma * float(ut @ w)
+            if not np.isfinite(s) or s == 0.0:
+                return None
+            neg += -1 + (1 if s > 0.0 else 0)
+        if neg != 0:
+            return None  # the shift is not below the smallest eigenvalue
+
+        def apply(x):
+            Ax = B @ x + shift * x
+            return Ax + (gamma * float(ut @ x)) * ut if gamma > 0.0 else Ax
+
+        def solve(x):
+            y = lu.solve(x)
+            return y - w * (gamma * float(ut @ y) / s) if gamma > 0.0 else y  # Sherman-Morrison
+
+        x = v0 / np.linalg.norm(v0)
+        theta = guess
+        scale = max(abs(guess), 1.0)
+        for _ in range(max_iter):
+            x = solve(x)
+            x /= np.linalg.norm(x)
+            Ax = apply(x)
+            theta = float(x @ Ax)
+            r = float(np.linalg.norm(Ax - theta * x))
+            # |theta - lambda_1| <= r^2 / gap: r = 1e-5 |theta| is ~1e-10 relative for gaps O(|theta|)
+            if r <= 1e-5 * max(abs(theta), 1e-4 * scale):
+                return theta, x
+        return None
+
+    def _indicator_warm(self, K_local, u, gamma, warm: IndicatorWarmStart):
+        """The smallest eigenvalue from the previous eigenpair: shift a margin below the previous value
+        (widened until the inertia certifies it), inverse iteration from the previous vector. A tight shift
+        converges in a few iterations (rate (lambda_1 - shift) / (lambda_2 - shift)); a failed certificate
+        costs one factorisation only."""
+        prev = warm.value
+        margin = max(0.01 * abs(prev), 2.0 * warm.change, 1e-8 * max(1.0, abs(prev)))
+        for _ in range(6):
+            out = self._inverse_iteration(K_local, u, gamma, prev - margin, warm.vector, prev, max_iter=10)
+            if out is not None:
+                warm.change = abs(out[0] - prev)
+                warm.value, warm.vector = out
+                return out[0]
+            margin *= 8.0
+        return None
+
+    def indicator_exact(self, K_local, u, gamma) -> float:
         """Smallest eigenvalue of M^-1/2 (K + gamma u u^T) M^-1/2 (SPEC 1: the snap-through indicator).
 
         The rank-one term is handled exactly by the secular equation 1 + gamma u^T (K - mu I)^-1 u = 0,

@@ -10,11 +10,11 @@ Gent lock, slackness. Each is a continuous function of the state whose zero IDA 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from dedae.equilibrium import Frozen
+from dedae.equilibrium import Frozen, IndicatorWarmStart
 
 FOLD, HOOP, BREAKDOWN, LOCK, SLACK = range(5)
 NAMES = ("snap_through", "hoop_compression", "breakdown", "gent_lock", "slack")
@@ -26,6 +26,8 @@ class EventSettings:
     fold_threshold: float = 0.0  # absolute, in indicator units; reset at each (re)start
     breakdown_field: float | None = None
     lock_fraction: float = 0.98
+    #: the trajectory's last eigenpair: consecutive event evaluations warm-start the indicator
+    warm: IndicatorWarmStart = field(default_factory=IndicatorWarmStart)
 
 
 def event_values(membrane, gas, q, z1, z2, phi, settings: EventSettings, out=None, with_indicator=True):
@@ -35,7 +37,7 @@ def event_values(membrane, gas, q, z1, z2, phi, settings: EventSettings, out=Non
     prob = Frozen(membrane, gas, phi, z1, z2)
     g, K, u, gamma, _, V, ct = prob.terms(q, hessian=with_indicator)
     s1, s2 = ct.resp.S
-    indicator = prob.indicator(K, u, gamma) if with_indicator else np.nan
+    indicator = prob.indicator(K, u, gamma, settings.warm) if with_indicator else np.nan
     out[FOLD] = indicator - settings.fold_threshold
     out[HOOP] = np.min(s2)
     E = phi * ct.kin.l1 * ct.kin.l2

@@ -92,6 +92,17 @@ class Membrane:
         upper = self.h_rows <= self.h_cols
         self._band_pos = np.where(upper, (3 + self.h_rows - self.h_cols) * self.n + self.h_cols, 4 * self.n)
         self.mass = grid.node_mass
+        # CSC pattern of the q-q Hessian with a scatter map (the snap indicator's shifted factorisations)
+        pat = sp.csc_matrix((np.ones(len(self.h_rows)), (self.h_rows, self.h_cols)), shape=(self.n, self.n))
+        pat.sum_duplicates()
+        pat.sort_indices()
+        lookup = sp.csc_matrix((np.arange(pat.nnz, dtype=float) + 1, pat.indices, pat.indptr), shape=pat.shape)
+        self._csc_map = (np.asarray(lookup[self.h_rows, self.h_cols]).ravel() - 1).astype(np.int64)
+        self._csc_indices, self._csc_indptr, self._csc_nnz = pat.indices, pat.indptr, pat.nnz
+        self.csc_diag = (np.asarray(lookup[np.arange(self.n), np.arange(self.n)]).ravel() - 1).astype(np.int64)
+        d = 1.0 / np.sqrt(self.mass)
+        self._csc_scale = d[self.h_rows] * d[self.h_cols]
+        self.identity_perm = np.arange(self.n)
 
     # ---------------------------------------------------------------- kinematics and volume
     def kinematics(self, q: np.ndarray) -> Kinematics:
@@ -192,6 +203,14 @@ class Membrane:
             vals = np.concatenate([vals, extra_diag])
             return sp.csc_matrix((vals, (r, np.concatenate([self.h_cols, np.arange(self.n)]))), shape=(self.n, self.n))
         return sp.csc_matrix((vals, (self.h_rows, self.h_cols)), shape=(self.n, self.n))
+
+    def scaled_csc(self, local: np.ndarray, shift: float = 0.0) -> sp.csc_matrix:
+        """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric)."""
+        data = np.bincount(self._csc_map, weights=self.hessian_values(local) * self._csc_scale,
+                           minlength=self._csc_nnz)
+        if shift:
+            data[self.csc_diag] -= shift
+        return sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n, self.n))
 
     def banded_upper(self, local: np.ndarray) -> np.ndarray:
         """Symmetric banded storage (upper form, u = 3) for scipy.linalg's *_banded routines."""

@@ -15,7 +15,7 @@ import numpy as np
 from dedae import events as ev
 from dedae.continuation import CurvePoints, fold_by_extrapolation, follow_voltage, land, trace_pressure
 from dedae.dae import BalloonDAE
-from dedae.equilibrium import Frozen, NoConvergence, inflate
+from dedae.equilibrium import Frozen, IndicatorWarmStart, NoConvergence, inflate
 from dedae.grid import Grid
 from dedae.loading import FixedAir, Pressure, VoltageProgram
 from dedae.material import InadmissibleState, Material
@@ -77,6 +77,8 @@ class Recorder:
         self.step_V: list[float] = []
         self.step_pole: list[float] = []
         self.info: dict = {}
+        self.warm = IndicatorWarmStart()  # stored states follow the trajectory: warm-start their indicator
+        self.event_warm: IndicatorWarmStart | None = None  # the event function's, for the statistics
 
     def store(self, t, q, z1, z2, p, phi):
         mem = self.mem
@@ -85,7 +87,7 @@ class Recorder:
         f = mem.fields_of(ct.kin, ct.resp, phi)
         self.t.append(float(t))
         self.rows.append({"V": V, "p": float(p), "phi": float(phi), "pole_stretch": mem.pole_stretch(q),
-                          "potential": prob.potential_of(ct), "stability": prob.indicator(K, u, gamma)})
+                          "potential": prob.potential_of(ct), "stability": prob.indicator(K, u, gamma, self.warm)})
         self.nodes.append((f["x"], f["z"]))
         self.cells.append((f["l1"], f["l2"], f["sigma1"], f["sigma2"], f["field"]))
         if z1 is not None and len(z1):
@@ -107,7 +109,12 @@ class Recorder:
             nb = self.br[0][0].shape[0]
             branches = {"xi1": np.array([b[0] for b in self.br]).reshape(n, nb, ncell),
                         "xi2": np.array([b[1] for b in self.br]).reshape(n, nb, ncell)}
-        stats = SolverStats(self.steps, self.nfev + self.seg_nfev, self.njev + self.seg_njev, _time.perf_counter() - self.t0, sc.linear_solver)
+        extra = {}
+        if self.event_warm is not None:  # event evaluations (each one indicator): warm-started and exact
+            extra = {"event_evals": self.event_warm.fast + self.event_warm.exact,
+                     "indicator_exact": self.event_warm.exact}
+        stats = SolverStats(self.steps, self.nfev + self.seg_nfev, self.njev + self.seg_njev,
+                            _time.perf_counter() - self.t0, sc.linear_solver, extra)
         return Result(sc.name, sc.analysis, status, sc.grid.nodes.copy(), np.array(self.t), scalars, nodes, cells,
                       branches, tuple(self.events), curve, critical, stats, dict(self.info))
 
@@ -224,6 +231,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
         k_out = 1
     dae = BalloonDAE(mem, gas, voltage)
     settings = ev.EventSettings(breakdown_field=scene.breakdown_field, lock_fraction=scene.lock_fraction)
+    rec.event_warm = settings.warm
     breaks = sorted(b for b in voltage.breakpoints() if 0 < b < scene.t_end)
     last_flush = _time.perf_counter()
     fold_fraction = scene.fold_fraction
@@ -293,17 +301,21 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
             if rec.steps >= scene.max_steps:
                 return rec.result(f"failed: more than {scene.max_steps} steps",
                                   critical=_critical_from_history(rec, voltage.rate))
-            t_next = outputs[k_out] if k_out < len(outputs) else scene.t_end
+            # stop only where the voltage's rate jumps; outputs come from IDA's interpolant (below): a stop
+            # at every output time would cap the step size and cost steps and Jacobians (S1: ~2x wall time)
+            t_next = scene.t_end
             for b in breaks:
                 if t < b < t_next:
                     t_next = b
                     break
             r = solver.step(scene.t_end, method="onestep", tstop=t_next)
-            rec.steps += 1
             rec.seg_nfev, rec.seg_njev = int(r.nfev), int(r.njev)
             if r.status < 0:
                 return rec.result(f"failed: IDA: {r.message} at t = {float(r.t):.6g}",
                                   critical=_critical_from_history(rec, voltage.rate))
+            if r.status == 0 and float(r.t) <= t:
+                continue  # after an interpolated output IDA first returns its current point again: no step
+            rec.steps += 1
             t = float(r.t)
             y = np.array(r.y, dtype=float)
             q, z1, z2 = (np.array(a) for a in dae.split(y))
@@ -316,8 +328,25 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
             if checkpoint is not None and _time.perf_counter() - last_flush > scene.flush_seconds:
                 checkpoint(rec.result("interrupted"))
                 last_flush = _time.perf_counter()
-            if k_out < len(outputs) and t >= outputs[k_out] - 1e-12 * max(1.0, t):
-                rec.store(outputs[k_out], q, z1, z2, p, voltage(t))
+            eps_t = 1e-12 * max(1.0, t)
+            while k_out < len(outputs) and outputs[k_out] <= t + eps_t:
+                t_out = float(outputs[k_out])
+                if t_out >= t - eps_t:
+                    rec.store(t_out, q, z1, z2, p, voltage(t))
+                else:  # inside the last step: IDA's own interpolating polynomial, no step taken
+                    ri = solver.step(t_out, method="normal")
+                    if ri.status < 0 or abs(float(ri.t) - t_out) > eps_t:
+                        return rec.result(f"failed: IDA output at t = {t_out:.6g}: {ri.message}",
+                                          critical=_critical_from_history(rec, voltage.rate))
+                    yi = np.array(ri.y, dtype=float)
+                    qi, a1, a2 = (np.array(a) for a in dae.split(yi))
+                    # index 1: the shape and p are functions of the dashpot states; re-solve them at the
+                    # interpolated xi, so that a stored state is an equilibrium and obeys the gas law exactly
+                    try:
+                        qi = Frozen(mem, gas, voltage(t_out), a1, a2).newton(qi)
+                    except (NoConvergence, InadmissibleState):
+                        pass  # keep the interpolant's shape
+                    rec.store(t_out, qi, a1, a2, float(gas.pressure(mem.volume(qi))), voltage(t_out))
                 k_out += 1
             if r.status != 2:
                 if t >= scene.t_end * (1 - 1e-14):
