@@ -1,133 +1,549 @@
-"""``dedae bench``: speed against error on scene S1 (paper fig. 9: phi = 0.12, Vc = 275, t in [0, 10]).
+"""``dedae bench``: speed against error on three scenes, measured side by side in one process.
 
-Runs the alternatives side by side in one process and reports ratios and errors, never asserts a time:
-* work-precision over cells N and rtol, against a reference from the finest setting with Richardson
-  extrapolation in N (the scheme is second order);
-* the linear solver choice (sparse vs dense) at equal settings;
-* cost per IDA step against N.
-Writes work_precision.csv, summary.md and work_precision.png into the output folder.
+* S1 (paper fig. 9): constant phi = 0.12 at t = 0+, fixed air Vc = 275, p0 = 1.9, k = 0.5, t in [0, 10];
+  snaps through at t ~ 0.312.
+* S2 (paper fig. 12): ramp phi = 0.5 t, Vc = 525, to shortly after its critical voltage (steepest growth,
+  SPEC 3 caution: the fold is narrowly missed), t in [0, 0.25].
+* S3 (paper fig. 4): hyperelastic p-V curve at phi = 0.17 (continuation, no time).
+
+Parts (each writes into the output folder; nothing is asserted about a time):
+1. references: Richardson extrapolation in N (second order, SPEC 2) from three grids at a tolerance far
+   below the ladder's, with an error estimate and provenance (settings, git commit, date), cached in
+   ``reference_<scene>.json``;
+2. work-precision: errors in what users read (V(t), pole stretch, snap time / critical voltage, jump size;
+   S3: first fold pressure, V at fixed p) over N x rtol and the linear solvers; ``work_precision.csv``,
+   ``work_precision_<scene>.png``;
+3. scaling: cost per IDA step and per callback against N, IDA statistics, a cProfile split of the wall time;
+4. accuracy: ``numerics.accuracy`` asked against the error delivered, and the error-model constants.
+``summary.md`` collects the tables.
 """
 
 from __future__ import annotations
 
+import cProfile
 import csv
+import datetime as _dt
+import json
+import platform
+import pstats
+import subprocess
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from dedae.grid import Grid
-from dedae.loading import VoltageProgram
-from dedae.simulate import Scene, run_transient
+from dedae.api import accuracy_settings, scene_from
+from dedae.config import load_config
+from dedae.equilibrium import Frozen, NoConvergence
+from dedae.loading import Pressure
+from dedae.membrane import Membrane
+from dedae.simulate import Scene, equilibrium_curve, run_transient
 
-T_END = 10.0
-OUT_T = np.linspace(0.0, T_END, 101)
+S2_T_END = 0.25  # phi = 0.125: past the critical voltage phi ~ 0.109, before the slow slack ending
+
+CONFIGS = {
+    "S1": {"name": "S1", "analysis": "transient", "material": {"k": 0.5, "jlim": 270},
+           "air": {"control": "fixed", "p0": 1.9, "chamber_volume": 275},
+           "voltage": {"program": "constant", "phi": 0.12}, "time": {"t_end": 10.0, "outputs": 101}},
+    "S2": {"name": "S2", "analysis": "transient", "material": {"k": 0.5, "jlim": 270},
+           "air": {"control": "fixed", "p0": 1.9, "chamber_volume": 525},
+           "voltage": {"program": "ramp", "rate": 0.5}, "time": {"t_end": S2_T_END, "outputs": 101}},
+    "S3": {"name": "S3", "analysis": "curve", "material": {"k": 1.0, "jlim": 270},
+           "voltage": {"program": "constant", "phi": 0.17},
+           "curve": {"limit": "short", "p_max": 2.5, "V_max": 150, "points": 400}},
+}
+#: outputs closer than this to a jump or the critical instant are left out of the V(t) error (V jumps there)
+AWAY = {"S1": 0.05, "S2": 0.01}
+
+
+def scene(name: str, cells: int | None = None, rtol: float | None = None, accuracy: float | None = None,
+          linear_solver: str | None = None, **time_kw) -> Scene:
+    """A bench scene through the user's path (config -> scene_from); atol = 1e-2 rtol unless accuracy picks."""
+    sets = []
+    if cells is not None:
+        sets.append(("numerics.cells", int(cells)))
+    if rtol is not None:
+        sets += [("numerics.rtol", float(rtol)), ("numerics.atol", 1e-2 * float(rtol))]
+    if accuracy is not None:
+        sets.append(("numerics.accuracy", float(accuracy)))
+    if linear_solver is not None:
+        sets.append(("numerics.linear_solver", linear_solver))
+    for k, v in time_kw.items():
+        sets.append((f"time.{k}", v))
+    return scene_from(load_config(CONFIGS[name], sets))
 
 
 def s1(cells: int, rtol: float, linear_solver: str = "sparse") -> Scene:
-    return Scene(name="S1", grid=Grid.graded(cells), chamber_volume=275.0, voltage=VoltageProgram("constant", phi=0.12),
-                 t_end=T_END, outputs=tuple(OUT_T), rtol=rtol, atol=rtol * 1e-2, linear_solver=linear_solver)
+    """Scene S1 (kept for scripts written against the first bench)."""
+    return scene("S1", cells, rtol, linear_solver=linear_solver)
 
 
-def _measure(scene: Scene):
+# ============================================================================ measuring one run
+def measure(sc: Scene) -> dict:
+    """Run a transient scene and extract what users read: V and pole stretch at the output times, the first
+    snap-through (time, phi, jump in V) and, for ramps, the critical voltage; IDA statistics."""
     t0 = time.perf_counter()
-    res = run_transient(scene)
+    res = run_transient(sc)
     wall = time.perf_counter() - t0
-    # output-time samples only (the jump pair is stored at the fold time in addition)
-    keep = np.isin(np.round(res.t, 12), np.round(OUT_T, 12))
+    out_t = np.asarray(sc.outputs, dtype=float)
+    keep = np.isin(np.round(res.t, 12), np.round(out_t, 12))
     t = res.t[keep]
-    _, first = np.unique(t, return_index=True)
+    _, first = np.unique(t, return_index=True)  # a jump pair sits at the fold time in addition
+    t = t[first]
     V = res.scalars["V"][keep][first]
+    pole = res.scalars["pole_stretch"][keep][first]
     snaps = [e for e in res.events if e.kind == "snap_through"]
-    snap_t = snaps[0].t if snaps else np.nan
-    jump = (snaps[0].data["V_after"] - snaps[0].data["V_before"]) if snaps else np.nan
-    return {"wall_s": wall, "steps": res.solver.steps, "nfev": res.solver.residual_evals,
-            "njev": res.solver.jacobian_evals, "V": V, "snap_t": snap_t, "jump": jump, "status": res.status}
+    crit = res.critical or {}
+    m = {"wall_s": wall, "steps": res.solver.steps, "nfev": res.solver.residual_evals,
+         "njev": res.solver.jacobian_evals, "nevents": res.solver.extra.get("event_evals", 0),
+         "t": t, "V": V, "pole": pole, "status": res.status,
+         "snap_t": snaps[0].t if snaps else np.nan,
+         "jump": (snaps[0].data["V_after"] - snaps[0].data["V_before"]) if snaps else np.nan,
+         "crit_phi": float(crit.get("phi", np.nan)), "crit_t": float(crit.get("t", np.nan))}
+    return m
 
 
-def main(outdir: str = "outputs/bench", quick: bool = False) -> str:
-    out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
-    t_start = time.perf_counter()
-    if quick:
-        ladder, rtols, ref_n, ref_rtol, scale_ns = [25, 50, 100], [1e-4, 1e-6], 200, 1e-8, [50, 100, 200]
+# ============================================================================ S3: the curve's numbers
+def _volume_controlled(mem: Membrane, phi: float, V_target: float, q0, p0: float, tol: float = 1e-10):
+    """Equilibrium at prescribed volume (p the multiplier): Newton on [grad F - p dV, V - V*] = 0.
+    p(V) is smooth through the pressure folds, so the fold pressure is its maximum."""
+    import scipy.sparse.linalg as spla
+
+    q, p = np.array(q0, dtype=float), float(p0)
+    n = mem.n
+    for _ in range(40):
+        prob = Frozen(mem, Pressure(p), phi)
+        g, K, u, _, _, V, ct = prob.terms(q)
+        if prob.balanced(g, ct, tol) and abs(V - V_target) < 1e-12 * max(1.0, V_target):
+            return q, p
+        A = prob.bordered(K, u, 0.0, last_row=u, corner=0.0)
+        step = spla.spsolve(A, np.concatenate([-g, [V_target - V]]))
+        q, p = q + step[:n], p + step[n]
+        if np.max(np.abs(step[:n])) < 1e-14 * max(1.0, np.max(np.abs(q))) and abs(step[n]) < 1e-14 * max(1.0, abs(p)):
+            return q, p  # Newton at roundoff level
+    raise NoConvergence("volume-controlled Newton did not converge")
+
+
+def curve_numbers(cells: int) -> dict:
+    """S3 on N cells: the traced curve's wall time and its first fold pressure as read from the curve points
+    (max p before the first fall), and the discrete-exact values: the first fold pressure (max of p(V) at
+    prescribed V) and V on the first branch at p = P_FIX."""
+    cfg = load_config(CONFIGS["S3"], [("numerics.cells", int(cells))])
+    sc = scene_from(cfg)
+    mat = sc.material.short_time()
+    t0 = time.perf_counter()
+    mem, pts = equilibrium_curve(mat, sc.grid, sc.voltage.phi, sc.curve_p_max, sc.curve_V_max, sc.curve_points)
+    wall = time.perf_counter() - t0
+    ps, Vs = pts.column("p"), pts.column("V")
+    i = int(np.argmax(np.diff(ps) < 0))  # first point after which p falls: the first fold
+    from scipy.optimize import minimize_scalar
+
+    lo, hi = Vs[max(i - 1, 0)], Vs[min(i + 1, len(Vs) - 1)]
+    state = {"q": pts.states[i], "p": ps[i]}
+
+    def minus_p(V):
+        q, p = _volume_controlled(mem, sc.voltage.phi, V, state["q"], state["p"])
+        state.update(q=q, p=p)
+        return -p
+
+    opt = minimize_scalar(minus_p, bounds=(lo, hi), method="bounded", options={"xatol": 1e-9 * hi})
+    p_fold = -float(opt.fun)
+    # V at fixed p on the first branch (pressure control, Newton from the nearest curve point below the fold)
+    p_fix = P_FIX
+    j = int(np.argmin(np.abs(ps[: i + 1] - p_fix)))
+    q = Frozen(mem, Pressure(p_fix), sc.voltage.phi).newton(pts.states[j])
+    V_fix = mem.volume(q)
+    return {"wall_s": wall, "points": len(ps), "p_fold_curve": float(ps[i]), "p_fold": p_fold,
+            "V_fold": float(opt.x), "V_at_p": V_fix, "V_fold_curve": float(Vs[i])}
+
+
+P_FIX = 1.2  # S3: V read at this pressure on the first (rising) branch
+
+
+# ============================================================================ references
+def _provenance() -> dict:
+    here = Path(__file__).resolve().parent
+    def git(*args):
+        try:
+            return subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=10).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return "unknown"
+    from dedae import __version__
+    return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(git("status", "--porcelain", "--", ".")),
+            "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "dedae_version": __version__, "python": platform.python_version(), "machine": platform.machine()}
+
+
+def _richardson(a, b):
+    """Second-order extrapolation from N/2 (a) and N (b)."""
+    return b + (b - a) / 3.0
+
+
+def reference(name: str, ns=(200, 400, 800), rtol: float = 1e-9, outdir: Path | None = None,
+              refresh: bool = False, log=print) -> dict:
+    """Richardson reference for a scene from grids ns (each twice the last) at rtol; its error estimate is the
+    change between the extrapolations from (ns[0], ns[1]) and (ns[1], ns[2]). Cached in outdir when the
+    settings match (the commit is recorded, not required to match: the reference is of the model)."""
+    settings = {"scene": name, "cells": list(ns), "rtol": rtol, "config": CONFIGS[name]}
+    path = None if outdir is None else Path(outdir) / f"reference_{name}.json"
+    if path is not None and path.exists() and not refresh:
+        stored = json.loads(path.read_text())
+        if stored.get("settings") == json.loads(json.dumps(settings)):
+            log(f"reference {name}: cached ({path})")
+            return stored
+    t0 = time.perf_counter()
+    if name == "S3":
+        runs = [curve_numbers(n) for n in ns]
+        keys = ("p_fold", "V_at_p")
+        vals = {k: [r[k] for r in runs] for k in keys}
+        ref = {k: _richardson(v[1], v[2]) for k, v in vals.items()}
+        est = {k: abs(_richardson(v[1], v[2]) - _richardson(v[0], v[1])) for k, v in vals.items()}
+        data = {"values": ref, "error_estimate": est, "raw": vals}
     else:
-        ladder, rtols, ref_n, ref_rtol, scale_ns = [25, 50, 100, 200, 400], [1e-3, 1e-5, 1e-7], 800, 1e-9, \
-            [100, 200, 400, 800, 1600]
-    # reference: Richardson extrapolation of the two finest grids at a tight tolerance
-    fine = _measure(s1(ref_n, ref_rtol))
-    half = _measure(s1(ref_n // 2, ref_rtol))
-    ref_V = fine["V"] + (fine["V"] - half["V"]) / 3.0
-    ref_snap = fine["snap_t"] + (fine["snap_t"] - half["snap_t"]) / 3.0
-    ref_jump = fine["jump"] + (fine["jump"] - half["jump"]) / 3.0
-    away = np.abs(OUT_T - ref_snap) > 0.05  # V jumps at the snap: compare V away from it, the snap time itself
+        runs = [measure(scene(name, n, rtol)) for n in ns]
+        for r in runs:
+            if not r["status"].startswith("complete"):
+                raise RuntimeError(f"reference run {name} failed: {r['status']}")
+        t_out = runs[-1]["t"]
+        series = {"V": [r["V"] for r in runs], "pole": [r["pole"] for r in runs]}
+        scalars = {"snap_t": [r["snap_t"] for r in runs], "jump": [r["jump"] for r in runs],
+                   "crit_phi": [r["crit_phi"] for r in runs], "crit_t": [r["crit_t"] for r in runs]}
+        ref = {k: _richardson(v[1], v[2]) for k, v in {**series, **scalars}.items()}
+        est = {k: _richardson(v[1], v[2]) - _richardson(v[0], v[1]) for k, v in {**series, **scalars}.items()}
+        rel = {k: float(np.nanmax(np.abs(est[k]) / np.abs(ref[k]))) if np.any(np.isfinite(ref[k])) else None
+               for k in series}
+        data = {"t": t_out.tolist(), "values": {k: np.asarray(v).tolist() for k, v in ref.items()},
+                "error_estimate": {**{k: rel[k] for k in series},
+                                   **{k: (None if not np.isfinite(est[k]) else float(abs(est[k]))) for k in scalars}},
+                "raw_fine": {k: (float(v[-1]) if np.isscalar(v[-1]) else None) for k, v in scalars.items()},
+                "walls_s": [r["wall_s"] for r in runs]}
+    out = {"settings": settings, "provenance": _provenance(), "wall_s": time.perf_counter() - t0, **data}
+    out = json.loads(json.dumps(out, default=float).replace("NaN", "null"))
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, indent=1))
+    log(f"reference {name}: {out['wall_s']:.1f} s")
+    return out
 
+
+def _arr(x):
+    return np.array([np.nan if v is None else v for v in x], dtype=float) if isinstance(x, list) else \
+        (np.nan if x is None else float(x))
+
+
+def errors(name: str, m: dict, ref: dict) -> dict:
+    """Errors of one run against the reference in the quantities users read."""
+    if name == "S3":
+        v = ref["values"]
+        return {"err_V": abs(m["V_at_p"] - v["V_at_p"]) / abs(v["V_at_p"]),
+                "err_event": abs(m["p_fold"] - v["p_fold"]) / abs(v["p_fold"]),
+                "err_event_read": abs(m["p_fold_curve"] - v["p_fold"]) / abs(v["p_fold"]),
+                "err_pole": np.nan, "err_jump": np.nan}
+    v = {k: _arr(x) for k, x in ref["values"].items()}
+    t = np.asarray(ref["t"])
+    instant = v["snap_t"] if np.isfinite(v["snap_t"]) else v["crit_t"]
+    away = np.abs(t - instant) > AWAY[name] if np.isfinite(instant) else np.ones(len(t), bool)
+    if len(m["V"]) != len(t):
+        return {"err_V": np.nan, "err_pole": np.nan, "err_event": np.nan, "err_jump": np.nan}
+    eV = float(np.max(np.abs(m["V"][away] - v["V"][away]) / np.abs(v["V"][away])))
+    eP = float(np.max(np.abs(m["pole"][away] - v["pole"][away]) / np.abs(v["pole"][away])))
+    if np.isfinite(v["snap_t"]):
+        e_ev = abs(m["snap_t"] - v["snap_t"]) / v["snap_t"]
+        e_j = abs(m["jump"] - v["jump"]) / abs(v["jump"])
+    else:
+        e_ev = abs(m["crit_phi"] - v["crit_phi"]) / v["crit_phi"]
+        e_j = np.nan
+    return {"err_V": eV, "err_pole": eP, "err_event": float(e_ev), "err_jump": float(e_j)}
+
+
+# ============================================================================ parts
+def work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
     rows = []
+    if name == "S3":
+        for n in ladder:
+            m = curve_numbers(n)
+            rows.append({"scene": name, "cells": n, "rtol": np.nan, "solver": "-", "wall_s": m["wall_s"],
+                         "steps": m["points"], "nfev": 0, "njev": 0, "nevents": 0, **errors(name, m, ref)})
+            log(f"  {name} N={n}: {m['wall_s']:.2f} s, err_fold {rows[-1]['err_event']:.2e}")
+        return rows
     for n in ladder:
         for rtol in rtols:
-            m = _measure(s1(n, rtol))
-            errV = float(np.max(np.abs(m["V"][away] - ref_V[away]) / np.abs(ref_V[away])))
-            rows.append({"cells": n, "rtol": rtol, "solver": "sparse", "wall_s": m["wall_s"], "steps": m["steps"],
-                         "nfev": m["nfev"], "njev": m["njev"], "err_V": errV,
-                         "err_snap_t": abs(m["snap_t"] - ref_snap), "err_jump": abs(m["jump"] - ref_jump) / abs(ref_jump)})
-    solver_rows = []  # band and dense need an N x N Jacobian template in scikit-sundae 1.2: small N only
-    for n in ladder[:2]:
-        m = {name: _measure(s1(n, 1e-6, name)) for name in ("sparse", "band", "dense")}
-        solver_rows.append((n, m["sparse"]["wall_s"], m["band"]["wall_s"], m["dense"]["wall_s"],
-                            max(float(np.max(np.abs(m[k]["V"] - m["sparse"]["V"]))) for k in ("band", "dense"))))
-    scale_rows = []
-    for n in scale_ns:
-        sc = Scene(name="S1", grid=Grid.graded(n), chamber_volume=275.0, voltage=VoltageProgram("constant", phi=0.12),
-                   t_end=0.25, outputs=(0.0, 0.25), rtol=1e-6, atol=1e-8)
+            m = measure(scene(name, n, rtol))
+            e = errors(name, m, ref)
+            rows.append({"scene": name, "cells": n, "rtol": rtol, "solver": "sparse", "wall_s": m["wall_s"],
+                         "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"], **e,
+                         "status": m["status"]})
+            log(f"  {name} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, {m['steps']} steps, err_V {e['err_V']:.2e}")
+    return rows
+
+
+def solver_comparison(ns, log=print) -> list[tuple]:
+    """sparse, band and dense at equal settings on S1 (band and dense need an N x N template: small N)."""
+    out = []
+    for n in ns:
+        m = {k: measure(scene("S1", n, 1e-6, linear_solver=k)) for k in ("sparse", "band", "dense")}
+        out.append((n, m["sparse"]["wall_s"], m["band"]["wall_s"], m["dense"]["wall_s"],
+                    max(float(np.max(np.abs(m[k]["V"] - m["sparse"]["V"]))) for k in ("band", "dense"))))
+        log(f"  solvers N={n}: sparse {out[-1][1]:.2f} s, band {out[-1][2]:.2f} s, dense {out[-1][3]:.2f} s")
+    return out
+
+
+def _callback_costs(n: int, repeat: int = 20) -> dict:
+    """ms per residual, Jacobian and event evaluation at the S1 switch-on state (N cells), timed in turn."""
+    from dedae import events as ev
+    from dedae.dae import BalloonDAE
+    from dedae.simulate import _inflate, _zeros
+
+    sc = scene("S1", n, 1e-6)
+    mem = Membrane(sc.grid, sc.material)
+    q, _, gas, _ = _inflate(sc, mem)
+    z1, z2 = _zeros(mem)
+    dae = BalloonDAE(mem, gas, sc.voltage)
+    y = dae.pack(q, z1, z2)
+    yp = np.zeros_like(y)
+    res = np.empty_like(y)
+    J = np.empty(dae.nnz)
+    settings = ev.EventSettings()
+    ev.event_values(mem, gas, q, z1, z2, 0.0, settings)  # seeds the warm start
+
+    def exact_event():  # the same work with the banded eigensolver's indicator
+        prob = Frozen(mem, gas, 0.0, z1, z2)
+        g, K, u, gamma, _, _, _ = prob.terms(q)
+        return prob.indicator_exact(K, u, gamma)
+
+    def clock(f):
+        f()
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            f()
+        return 1e3 * (time.perf_counter() - t0) / repeat
+
+    return {"residual_ms": clock(lambda: dae.residual(0.0, y, yp, res)),
+            "jacobian_ms": clock(lambda: dae.jacobian_csc(0.0, y, 1.0, J)),
+            "event_ms": clock(lambda: ev.event_values(mem, gas, q, z1, z2, 0.0, settings)),
+            "event_exact_ms": clock(exact_event)}
+
+
+def scaling(ns, log=print) -> list[dict]:
+    """Cost per IDA step on S1 before the snap (t in [0, 0.25], rtol 1e-6) and per callback, against N."""
+    rows = []
+    for n in ns:
+        sc = replace(scene("S1", n, 1e-6), t_end=0.25, outputs=(0.0, 0.25))
         t0 = time.perf_counter()
         r = run_transient(sc)
         w = time.perf_counter() - t0
-        scale_rows.append((n, r.solver.steps, w, w / max(1, r.solver.steps)))
+        cb = _callback_costs(n, repeat=max(3, 2000 // n))
+        rows.append({"cells": n, "steps": r.solver.steps, "nfev": r.solver.residual_evals,
+                     "njev": r.solver.jacobian_evals, "nevents": r.solver.extra.get("event_evals", 0),
+                     "wall_s": w, "ms_per_step": 1e3 * w / max(1, r.solver.steps), **cb})
+        log(f"  scaling N={n}: {rows[-1]['ms_per_step']:.2f} ms/step")
+    return rows
 
+
+def profile(n: int, rtol: float) -> dict:
+    """cProfile of one S1 run: shares of wall time in the Python callbacks, in IDA (and its wrapper), in the
+    stored outputs and in the set-up (inflation, switch-on, landing)."""
+    sc = scene("S1", n, rtol)
+    pr = cProfile.Profile()
+    pr.enable()
+    run_transient(sc)
+    pr.disable()
+    st = pstats.Stats(pr).stats
+    cum = {}
+    for (fname, _, func), (_, _, tt, ct, _) in st.items():
+        key = (Path(fname).name, func)
+        cum[key] = cum.get(key, 0.0) + ct
+    total = cum.get(("simulate.py", "run_transient"), sum(v[2] for v in st.values()))
+
+    def c(file, func):
+        return cum.get((file, func), 0.0)
+
+    step = c("_solver.py", "step")
+    res, jac, evs = c("dae.py", "residual"), c("simulate.py", "jacfn"), c("simulate.py", "eventsfn")
+    store = c("simulate.py", "store")
+    shares = {"residual": res, "jacobian": jac, "events": evs,
+              "IDA (inside SUNDIALS + wrapper)": step - res - jac - evs, "outputs (store)": store}
+    shares["set-up and run loop"] = total - sum(shares.values())
+    return {"total_s": total, "shares": {k: v / total for k, v in shares.items()}}
+
+
+def accuracy_check(name, ref, asks, log=print) -> list[dict]:
+    rows = []
+    for acc in asks:
+        sc = scene(name, accuracy=acc)
+        m = measure(sc)
+        e = errors(name, m, ref)
+        rows.append({"scene": name, "asked": acc, "cells": sc.grid.cells, "rtol": sc.rtol, "wall_s": m["wall_s"], **e})
+        log(f"  accuracy {name} {acc:g}: N={sc.grid.cells} rtol={sc.rtol:g} -> err_V {e['err_V']:.2e}")
+    return rows
+
+
+# ============================================================================ main
+def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2", "S3"), refresh: bool = False,
+         log=None, ladder=None, rtols=None, scale_ns=None) -> str:
+    """Run the bench (``quick``: coarse ladder, references on 50/100/200, < 2 minutes on an idle machine).
+    ``ladder``, ``rtols``, ``scale_ns`` replace the full run's lists (a partial study)."""
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    log = log or (lambda s: None)
+    t_start = time.perf_counter()
+    if quick:
+        ref_ns, ref_rtol = {"S1": (50, 100, 200), "S2": (50, 100, 200), "S3": (50, 100, 200)}, 1e-8
+        ladder_, rtols_, s3_ladder = [25, 50, 100], [1e-4, 1e-6], [25, 50]
+        solver_ns, scale_ns_, asks, prof = [25], [100, 200, 400], [], (50, 1e-5)
+    else:
+        ref_ns, ref_rtol = {"S1": (200, 400, 800), "S2": (200, 400, 800), "S3": (100, 200, 400)}, 1e-9
+        ladder_, rtols_, s3_ladder = [25, 50, 100, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
+            [25, 50, 100, 200]
+        solver_ns, scale_ns_, asks, prof = [25, 50], [100, 200, 400, 800, 1600], [1e-3, 1e-5], (155, 1e-5)
+    ladder = list(ladder) if ladder else ladder_
+    rtols = list(rtols) if rtols else rtols_
+    scale_ns = list(scale_ns) if scale_ns else scale_ns_
+    refs = {s: reference(s, ref_ns[s], ref_rtol, out if not quick else out / "quick", refresh, log) for s in scenes}
+    rows = []
+    for s in scenes:
+        rows += work_precision(s, refs[s], s3_ladder if s == "S3" else ladder, rtols, log)
+    solver_rows = solver_comparison(solver_ns, log) if "S1" in scenes else []
+    scale_rows = scaling(scale_ns, log)
+    prof_row = profile(*prof)
+    acc_rows = []
+    for s in ("S1", "S2"):
+        if s in scenes and asks:
+            acc_rows += accuracy_check(s, refs[s], asks, log)
+    total = time.perf_counter() - t_start
+
+    fields = ["scene", "cells", "rtol", "solver", "wall_s", "steps", "nfev", "njev", "nevents", "err_V", "err_pole",
+              "err_event", "err_jump", "err_event_read", "status"]
     with open(out / "work_precision.csv", "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         wr.writeheader()
         wr.writerows(rows)
-    lines = ["# dedae bench: scene S1 (fig. 9, phi = 0.12, Vc = 275, t in [0, 10])", "",
-             f"Reference: Richardson from N = {ref_n // 2} and {ref_n} at rtol = {ref_rtol:g}; "
-             f"snap time {ref_snap:.6f}, jump in V {ref_jump:.6f}.", "",
-             "| N | rtol | wall s | steps | res. evals | Jac. evals | max rel. err V (away from snap) | err snap t | rel. err jump |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['cells']} | {r['rtol']:g} | {r['wall_s']:.3f} | {r['steps']} | {r['nfev']} | {r['njev']} | "
-                     f"{r['err_V']:.2e} | {r['err_snap_t']:.2e} | {r['err_jump']:.2e} |")
-    # observed space order from the ladder at the tightest rtol
-    tight = [r for r in rows if r["rtol"] == min(rtols)]
-    orders = [np.log2(a["err_V"] / b["err_V"]) for a, b in zip(tight[:-1], tight[1:]) if b["err_V"] > 0]
-    lines += ["", "Observed order in N (err_V, tightest rtol): " + ", ".join(f"{o:.2f}" for o in orders), "",
-              "## Linear solver (rtol 1e-6)", "",
+    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick)
+    (out / "summary.md").write_text(text)
+    _plots(out, rows, scenes)
+    return text
+
+
+def _fmt(x, spec=".2e"):
+    return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
+
+
+def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick) -> str:
+    L = [f"# dedae bench ({'quick' if quick else 'full'})", ""]
+    L += ["## References (Richardson in N, provenance in reference_<scene>.json)", "",
+          "| scene | grids | rtol | quantity | value | est. error |", "|---|---|---|---|---|---|"]
+    for s, r in refs.items():
+        st = r["settings"]
+        g = "/".join(str(n) for n in st["cells"])
+        est = r["error_estimate"]
+        for k, v in r["values"].items():
+            if isinstance(v, list):
+                L.append(f"| {s} | {g} | {st['rtol']:g} | {k}(t) (max rel.) | {len(v)} samples | {_fmt(est.get(k))} |")
+            elif v is not None:
+                L.append(f"| {s} | {g} | {st['rtol']:g} | {k} | {v:.8g} | {_fmt(est.get(k))} |")
+        L.append(f"| {s} | | | commit | {r['provenance']['git_commit'][:10]} | {r['provenance']['date']} |")
+    for s in refs:
+        sel = [r for r in rows if r["scene"] == s]
+        if not sel:
+            continue
+        L += ["", f"## Work-precision {s}", ""]
+        if s == "S3":
+            L += ["| N | wall s | points | rel. err V(p=%g) | rel. err fold p (exact) | rel. err fold p (read from curve) |" % P_FIX,
+                  "|---|---|---|---|---|---|"]
+            L += [f"| {r['cells']} | {r['wall_s']:.2f} | {r['steps']} | {_fmt(r['err_V'])} | {_fmt(r['err_event'])} | "
+                  f"{_fmt(r['err_event_read'])} |" for r in sel]
+        else:
+            ev = "snap t" if s == "S1" else "crit. phi"
+            L += [f"| N | rtol | wall s | steps | res. | Jac. | events | err V | err pole | rel. err {ev} | rel. err jump |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+            L += [f"| {r['cells']} | {r['rtol']:g} | {r['wall_s']:.2f} | {r['steps']} | {r['nfev']} | {r['njev']} | "
+                  f"{r['nevents']} | {_fmt(r['err_V'])} | {_fmt(r['err_pole'])} | {_fmt(r['err_event'])} | "
+                  f"{_fmt(r['err_jump'])} |" for r in sel]
+            tight = [r for r in sel if r["rtol"] == min(x["rtol"] for x in sel) and np.isfinite(r["err_V"])]
+            consts = [r["err_V"] * r["cells"] ** 2 for r in tight if r["cells"] >= 50]
+            if consts:
+                L += ["", f"Space error constant err_V N^2 at the tightest rtol (N >= 50): "
+                      + ", ".join(f"{c:.2f}" for c in consts) + f" (model C_SPACE = {__import__('dedae.api').api.C_SPACE})"]
+            best = [r for r in sel if np.isfinite(r["err_V"]) and r["err_V"] <= 1e-4]
+            if best:
+                b = min(best, key=lambda r: r["wall_s"])
+                L.append(f"Fastest run with err_V <= 1e-4: N = {b['cells']}, rtol = {b['rtol']:g}: {b['wall_s']:.2f} s "
+                         f"(err_V {b['err_V']:.2e}).")
+    if solver_rows:
+        L += ["", "## Linear solver (S1, rtol 1e-6)", "",
               "| N | sparse s | band s | dense s | band/sparse | dense/sparse | max abs(dV) to sparse |",
               "|---|---|---|---|---|---|---|"]
-    lines += [f"| {n} | {a:.3f} | {b:.3f} | {c:.3f} | {b / a:.2f} | {c / a:.2f} | {d:.1e} |"
-              for n, a, b, c, d in solver_rows]
-    lines += ["", "## Cost per IDA step (t in [0, 0.25])", "", "| N | steps | wall s | ms/step | ratio to linear from first |",
-              "|---|---|---|---|---|"]
-    base = scale_rows[0]
-    for n, st, w, per in scale_rows:
-        lines.append(f"| {n} | {st} | {w:.3f} | {1e3 * per:.3f} | {per / (base[3] * n / base[0]):.2f} |")
-    lines += ["", f"Total bench wall time: {time.perf_counter() - t_start:.1f} s ({'quick' if quick else 'full'})."]
-    (out / "summary.md").write_text("\n".join(lines) + "\n")
+        L += [f"| {n} | {a:.2f} | {b:.2f} | {c:.2f} | {b / a:.2f} | {c / a:.2f} | {d:.1e} |" for n, a, b, c, d in solver_rows]
+    L += ["", "## Scaling (S1, t in [0, 0.25], rtol 1e-6)", "",
+          "| N | steps | res. | Jac. | events | ms/step | ratio to linear | residual ms | Jacobian ms | event ms | "
+          "event ms (exact eig.) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    b = scale_rows[0]
+    for r in scale_rows:
+        lin = r["ms_per_step"] / (b["ms_per_step"] * r["cells"] / b["cells"])
+        L.append(f"| {r['cells']} | {r['steps']} | {r['nfev']} | {r['njev']} | {r['nevents']} | {r['ms_per_step']:.2f} | "
+                 f"{lin:.2f} | {r['residual_ms']:.3f} | {r['jacobian_ms']:.3f} | {r['event_ms']:.3f} | "
+                 f"{r['event_exact_ms']:.3f} |")
+    L += ["", f"## Profile (S1, N = {prof[0]}, rtol {prof[1]:g}; cProfile total {prof_row['total_s']:.2f} s)", "",
+          "| part | share of wall time |", "|---|---|"]
+    L += [f"| {k} | {100 * v:.1f} % |" for k, v in prof_row["shares"].items()]
+    if acc_rows:
+        L += ["", "## numerics.accuracy: asked against delivered", "",
+              "| scene | asked | N | rtol | wall s | err V | err pole | rel. err event | rel. err jump |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        L += [f"| {r['scene']} | {r['asked']:g} | {r['cells']} | {r['rtol']:g} | {r['wall_s']:.2f} | {_fmt(r['err_V'])} | "
+              f"{_fmt(r['err_pole'])} | {_fmt(r['err_event'])} | {_fmt(r['err_jump'])} |" for r in acc_rows]
+    L += ["", f"Total bench wall time: {total:.1f} s ({'quick' if quick else 'full'}); the machine's load shows in "
+          "every wall time, the ratios within one run are the comparable numbers."]
+    return "\n".join(L) + "\n"
+
+
+def _plots(out: Path, rows, scenes) -> None:
     try:
         from dedae.plots import _new_figure, _release, _save
 
-        fig, axes = _new_figure(figsize=(6, 4.5))
-        ax = axes[0, 0]
-        for rtol in rtols:
-            sel = [r for r in rows if r["rtol"] == rtol]
-            ax.loglog([r["wall_s"] for r in sel], [r["err_V"] for r in sel], "o-", label=f"rtol {rtol:g}")
-            for r in sel:
-                ax.annotate(str(r["cells"]), (r["wall_s"], r["err_V"]), fontsize=7)
-        ax.set_xlabel("wall time [s]")
-        ax.set_ylabel("max relative error in V(t)")
-        ax.set_title("S1 work-precision (labels: N)")
-        ax.legend()
-        _save(fig, out / "work_precision.png")
-        _release(fig)
+        for s in scenes:
+            sel = [r for r in rows if r["scene"] == s and np.isfinite(r["err_V"])]
+            if not sel:
+                continue
+            fig, axes = _new_figure(figsize=(6, 4.5))
+            ax = axes[0, 0]
+            if s == "S3":
+                ax.loglog([r["wall_s"] for r in sel], [r["err_event"] for r in sel], "o-", label="fold pressure")
+                ax.loglog([r["wall_s"] for r in sel], [r["err_V"] for r in sel], "s-", label=f"V at p = {P_FIX:g}")
+                for r in sel:
+                    ax.annotate(str(r["cells"]), (r["wall_s"], r["err_event"]), fontsize=7)
+                ax.set_ylabel("relative error")
+            else:
+                for rtol in sorted({r["rtol"] for r in sel}, reverse=True):
+                    sub = [r for r in sel if r["rtol"] == rtol]
+                    ax.loglog([r["wall_s"] for r in sub], [r["err_V"] for r in sub], "o-", label=f"rtol {rtol:g}")
+                    for r in sub:
+                        ax.annotate(str(r["cells"]), (r["wall_s"], r["err_V"]), fontsize=7)
+                ax.set_ylabel("max relative error in V(t)")
+            ax.set_xlabel("wall time [s]")
+            ax.set_title(f"{s} work-precision (labels: N)")
+            ax.legend(fontsize=7)
+            _save(fig, out / f"work_precision_{s}.png")
+            _release(fig)
     except Exception:  # a plot failure must not lose the numbers
         pass
-    return "\n".join(lines)
+
+
+if __name__ == "__main__":  # python -m dedae.bench [--quick] [--scenes S1,S2] [--refresh] [-o DIR]
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m dedae.bench")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--scenes", default="S1,S2,S3")
+    ap.add_argument("--refresh", action="store_true", help="recompute cached references")
+    ap.add_argument("-o", "--output", default="outputs/bench")
+    ap.add_argument("--ladder", help="comma-separated N (default: the full or quick ladder)")
+    ap.add_argument("--rtols", help="comma-separated rtol values")
+    ap.add_argument("--scaling", help="comma-separated N for the scaling part")
+    a = ap.parse_args()
+    ints = (lambda x: [int(v) for v in x.split(",")] if x else None)  # noqa: E731
+    print(main(a.output, a.quick, tuple(a.scenes.split(",")), a.refresh,
+               log=lambda s: print(s, file=sys.stderr, flush=True), ladder=ints(a.ladder),
+               rtols=[float(v) for v in a.rtols.split(",")] if a.rtols else None, scale_ns=ints(a.scaling)))

@@ -135,7 +135,7 @@ class Frozen:
         """M^-1/2 K M^-1/2 - shift (CSC) and its no-pivot LU: the LDL^T factorisation, whose pivots
         give the inertia (Sylvester), and whose solves give the inverse iteration."""
         mem = self.membrane
-        B = mem.scaled_csc(K_local, shift)
+        B = mem.scaled_csc(K_local, shift, reuse=True)
         lu = spla.splu(B, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         if not np.array_equal(lu.perm_r, mem.identity_perm):  # a pivot was exchanged: no inertia
             raise np.linalg.LinAlgError("pivoting in the shifted factorisation")
@@ -268,8 +268,16 @@ class Frozen:
         return int(len(neg))
 
     def soft_mode(self, K_local, u, gamma) -> np.ndarray:
-        """Eigenvector of the smallest eigenvalue of K + gamma u u^T (dense: used once per snap only)."""
+        """Eigenvector of the smallest eigenvalue of K + gamma u u^T in the metric M (used once per snap).
+
+        The eigenvalue from the banded path, the vector by inverse iteration shifted just below it
+        (O(N)); the dense eigensolver (O(N^3)) only if that fails."""
         d = 1.0 / np.sqrt(self.membrane.mass)
+        lam = self.indicator_exact(K_local, u, gamma)
+        shift = lam - 1e-3 * max(abs(lam), 1e-6)
+        found = self._inverse_iteration(K_local, u, gamma, shift, np.ones(self.membrane.n), lam)
+        if found is not None and abs(found[0] - lam) <= 1e-8 * max(1.0, abs(lam)):
+            return found[1] * d
         A = (self.membrane.sparse(K_local).toarray() + gamma * np.outer(u, u)) * d[:, None] * d[None, :]
         w, v = sla.eigh(A, subset_by_index=[0, 0])
         return v[:, 0] * d

@@ -103,6 +103,7 @@ class Membrane:
         d = 1.0 / np.sqrt(self.mass)
         self._csc_scale = d[self.h_rows] * d[self.h_cols]
         self.identity_perm = np.arange(self.n)
+        self._csc_buffer = None
 
     # ---------------------------------------------------------------- kinematics and volume
     def kinematics(self, q: np.ndarray) -> Kinematics:
@@ -204,12 +205,19 @@ class Membrane:
             return sp.csc_matrix((vals, (r, np.concatenate([self.h_cols, np.arange(self.n)]))), shape=(self.n, self.n))
         return sp.csc_matrix((vals, (self.h_rows, self.h_cols)), shape=(self.n, self.n))
 
-    def scaled_csc(self, local: np.ndarray, shift: float = 0.0) -> sp.csc_matrix:
-        """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric)."""
+    def scaled_csc(self, local: np.ndarray, shift: float = 0.0, reuse: bool = False) -> sp.csc_matrix:
+        """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).
+
+        ``reuse``: fill one cached matrix in place (no constructor checks; valid until the next such call)."""
         data = np.bincount(self._csc_map, weights=self.hessian_values(local) * self._csc_scale,
                            minlength=self._csc_nnz)
         if shift:
             data[self.csc_diag] -= shift
+        if reuse:
+            if self._csc_buffer is None:
+                self._csc_buffer = sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n, self.n))
+            self._csc_buffer.data[:] = data
+            return self._csc_buffer
         return sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n, self.n))
 
     def banded_upper(self, local: np.ndarray) -> np.ndarray:
