@@ -336,13 +336,27 @@ class Frozen:
                 t *= 0.5
         tau = 0.0
         m = mem.mass
+        polished = False
         for it in range(max_iter):
-            g, K, u, gamma, p, V, _ = self.terms(q)
+            g, K, u, gamma, p, V, ct = self.terms(q)
             if V > V_max:
                 raise NoConvergence(f"runaway: V = {V:.4g} passed {V_max:.4g}")
             res = self.scaled_residual(g)
             if res < tol:
                 return q, it
+            if not polished and gamma > 0 and res < 1e-4 * max(1.0, float(np.max(np.abs(ct.resp.S)))):
+                # near a minimum held by the gas (K indefinite, K + gamma u u^T not) the damped steps
+                # below converge only linearly and can stall at G's roundoff (S1 at N = 400): finish by
+                # Newton, kept when it lands on a stable state without raising G
+                polished = True
+                try:
+                    qn = self.newton(q, tol=tol)
+                    gn, Kn, un, gam_n, _, _, _ = self.terms(qn)
+                    Gn = self.potential(qn)
+                    if Gn <= G + 1e-12 * max(1.0, abs(G)) and self.indicator_exact(Kn, un, gam_n) > 0:
+                        return qn, it
+                except (NoConvergence, InadmissibleState):
+                    pass
             ab = mem.banded_upper(K)
             accepted = False
             for _ in range(60):
