@@ -340,12 +340,9 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                                           critical=_critical_from_history(rec, voltage.rate))
                     yi = np.array(ri.y, dtype=float)
                     qi, a1, a2 = (np.array(a) for a in dae.split(yi))
-                    # index 1: the shape and p are functions of the dashpot states; re-solve them at the
-                    # interpolated xi, so that a stored state is an equilibrium and obeys the gas law exactly
-                    try:
-                        qi = Frozen(mem, gas, voltage(t_out), a1, a2).newton(qi)
-                    except (NoConvergence, InadmissibleState):
-                        pass  # keep the interpolant's shape
+                    # the interpolant meets the algebraic equations to the integration tolerance; p from the
+                    # gas law at its volume keeps a stored state on the gas line exactly (a Newton projection
+                    # of the shape as well cost ~15% of an S1 run for no gain within rtol)
                     rec.store(t_out, qi, a1, a2, float(gas.pressure(mem.volume(qi))), voltage(t_out))
                 k_out += 1
             if r.status != 2:
