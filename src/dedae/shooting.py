@@ -1,0 +1,619 @@
+"""The paper's method, independently: shooting from the pole along X (paper section 2, eqs. 2.1-2.19).
+
+An independent cross-check of the finite-difference membrane (membrane.py); only the constitutive law
+(material.response, material.dashpot_rates; Springs restates material.gent for speed, tested against it)
+is shared.
+
+State along X, per trajectory: (x, z, theta, T, V) with the meridional force T = X sigma1 / l1
+(= sigma1 h x, the paper's 2.5 bracket; l1 sigma1 ... per reference length). The force balance in the
+conservative form of SPEC.md section 1 (equivalent to the paper's 2.5, 2.6):
+
+    x' = l1 cos(theta),  z' = -l1 sin(theta)                                     (paper 2.1, 2.2)
+    T' = sigma2 cos(theta) / l2                                                  (SPEC 1, from 2.5, 2.6)
+    theta' = (p x l1 - sigma2 sin(theta) / l2) / T                                (paper 2.15)
+    V' = pi x^2 l1 sin(theta)                                                    (enclosed volume)
+
+with l2 = x / X (paper 2.4) and l1 recovered at every point from T / X = sigma1 / l1 = dW_hat/dl1 at the
+local dashpot stretches xi(X) (a scalar Newton, vectorised over the trajectories integrated together).
+Because l1 is recovered from T rather than integrated from the paper's eq. (2.16), the terms
+-X (d(sigma1/l1)/dxi1 xi1' + d(sigma1/l1)/dxi2 xi2') that the printed (2.16) omits (SPEC.md,
+"Where the printed equations are incomplete") are present automatically: T' does not involve xi'.
+
+Pole series (X -> 0, theta(0) = 0, eq. 2.17): l1 = l2 = lam (the pole stretch), x = lam X,
+theta = a X, T = X sigma1(lam, lam) / lam, z = z0 - lam a X^2 / 2, V = pi lam^3 a X^4 / 4, all to a
+relative O(X^2), where the limit of (paper 2.15) gives a = p lam^3 / (sigma1 + sigma2) at the pole
+(a = p lam^3 / (2 sigma) for the isotropic pole: the pole's curvature a / lam is that of a sphere,
+p = 2 sigma h / r). The integration starts at X = eps ~ 0.1 sqrt(rtol), so the start's error
+(relative eps^2) stays below the integration tolerance.
+
+Boundary conditions at the clamp: x(1) = 1 (paper 2.17), and z is shifted so that z(1) = 0. The
+unknowns are the pole stretch lam and, depending on the load, the pressure p:
+* pressure control: lam from x(1) = 1 at given p;
+* a p-V curve: p from x(1) = 1 at given lam (passes pressure folds, where lam is monotone);
+* fixed air: (lam, p) from x(1) = 1 and (p + p_atm)(V + Vc)^kappa = C (paper 2.19);
+* volume control: (lam, p) from x(1) = 1 and V = V*.
+Each Newton iteration integrates the base trajectory and one perturbed trajectory per unknown *together*
+(one solve_ivp call, shared adaptive steps), so the finite-difference Jacobian is free of step-selection
+noise (internal numerical differentiation).
+
+Time (the paper's approach, after eq. 2.18): the dashpot log-stretches zeta = ln xi live on M nodes in X,
+interpolated by a cubic spline that is even at the pole (zero slope at X = 0); the dashpot ODEs
+(paper 2.12-2.13, material.dashpot_rates) are advanced by an explicit adaptive Runge-Kutta method
+(solve_ivp RK45) in t, and the shape is re-shot at every stage.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from bisect import bisect_right
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicSpline
+from scipy.optimize import minimize_scalar
+
+from dedae.loading import FixedAir
+from dedae.material import Material, dashpot_rates, response
+
+
+class ShootingFailure(RuntimeError):
+    """A trajectory left the admissible set (slack: T <= 0, Gent lock, no l1 for T) or Newton failed."""
+
+
+# ====================================================================== the dashpot field zeta(X)
+class DashpotField:
+    """zeta_1(X), zeta_2(X) per branch: a cubic spline through node values, even at the pole.
+
+    ``nodes`` (M,) from 0 to 1; ``zeta1``, ``zeta2`` (n_branches, M). Zero slope at X = 0 (the field is a
+    function of X^2 by symmetry), not-a-knot at X = 1."""
+
+    def __init__(self, nodes, zeta1, zeta2):
+        self.nodes = np.asarray(nodes, dtype=float)
+        z1 = np.atleast_2d(np.asarray(zeta1, dtype=float))
+        z2 = np.atleast_2d(np.asarray(zeta2, dtype=float))
+        self.nb = z1.shape[0]
+        self.zeta1, self.zeta2 = z1, z2
+        vals = np.concatenate([z1, z2]).T  # (M, 2 nb)
+        sp = CubicSpline(self.nodes, vals, axis=0, bc_type=((1, np.zeros(2 * self.nb)), "not-a-knot"))
+        self._c = sp.c  # (4, M-1, 2 nb)
+        self._x = sp.x
+        self._xl = list(sp.x)
+
+    @classmethod
+    def zero(cls, material: Material, nodes=None):
+        nodes = np.linspace(0.0, 1.0, 5) if nodes is None else nodes
+        z = np.zeros((material.n_branches, len(nodes)))
+        return cls(nodes, z, z)
+
+    def at(self, X):
+        """(zeta1, zeta2) at scalar or array X: each of shape (nb,) or (nb, len(X))."""
+        if np.ndim(X) == 0:  # the shooting's hot path: one point
+            i = min(max(bisect_right(self._xl, X) - 1, 0), len(self._xl) - 2)
+            d = X - self._xl[i]
+            c = self._c[:, i, :]
+            v = ((c[0] * d + c[1]) * d + c[2]) * d + c[3]
+            return v[: self.nb], v[self.nb:]
+        Xa = np.atleast_1d(np.asarray(X, dtype=float))
+        i = np.clip(np.searchsorted(self._x, Xa, side="right") - 1, 0, len(self._x) - 2)
+        d = (Xa - self._x[i])[:, None]
+        c = self._c[:, i, :]
+        v = ((c[0] * d + c[1]) * d + c[2]) * d + c[3]  # (n, 2 nb)
+        if np.ndim(X) == 0:
+            return v[0, : self.nb], v[0, self.nb:]
+        return v[:, : self.nb].T, v[:, self.nb:].T
+
+
+# ====================================================================== constitutive law at points
+class Springs:
+    """The material's Gent springs stacked on a leading axis, for the shooting's small vectors.
+
+    The same law as material.gent / material.response (paper 2.8, 2.10, 2.11), written in squared stretches
+    with every spring in one set of array operations: a shooting right-hand side evaluates it for a handful
+    of points thousands of times, where per-call overhead, not arithmetic, is the cost. tests/test_shooting.py
+    checks it against material.response."""
+
+    def __init__(self, material: Material):
+        self.material = material
+        mus = ([material.k] if material.k > 0 else []) + [b.share for b in material.branches]
+        jl = ([material.jlim] if material.k > 0 else []) + [b.jlim for b in material.branches]
+        self.mu = np.array(mus)[:, None]
+        self.jlim = np.array(jl)[:, None]
+        self.eq = 1 if material.k > 0 else 0  # springs before the branches
+
+    def ratios(self, z1, z2):
+        """Per spring, exp(-2 zeta): spring b sees l_i^2 exp(-2 zeta_i) (the equilibrium spring: 1)."""
+        nb = self.material.n_branches
+        r1 = np.ones((len(self.mu),) + np.shape(z1)[1:])
+        r2 = np.ones_like(r1)
+        if nb:
+            r1[self.eq:] = np.exp(-2.0 * np.asarray(z1))
+            r2[self.eq:] = np.exp(-2.0 * np.asarray(z2))
+        return r1.reshape(len(self.mu), -1), r2.reshape(len(self.mu), -1)
+
+    def stress(self, l1, l2, r1, r2, phi):
+        """sigma1, sigma2 (true stresses, paper 2.10, 2.11) and H11 = d sigma1 / d ln l1 at points."""
+        q1, q2 = l1 * l1, l2 * l2
+        a1, a2 = q1 * r1, q2 * r2
+        c = 1.0 / (a1 * a2)
+        g = 1.0 - (a1 + a2 + c - 3.0) / self.jlim
+        g = np.where(g > 0.0, g, np.nan)
+        m = self.mu / g
+        d1 = a1 - c
+        S1 = np.sum(m * d1, axis=0)
+        S2 = np.sum(m * (a2 - c), axis=0)
+        H11 = np.sum(2.0 * m * (a1 + c + d1 * d1 / (self.jlim * g)), axis=0)
+        el = phi * phi * q1 * q2
+        return S1 - el, S2 - el, H11 - 2.0 * el
+
+
+def invert_l1(springs: Springs, w, l2, r1, r2, phi, guess, tol=1e-13, max_iter=50):
+    """l1 with sigma1(l1, l2) / l1 = w (= T / X): safeguarded Newton, vectorised over the points.
+
+    d(sigma1/l1)/dl1 = (H11 - sigma1) / l1^2 must stay positive (no loss of ellipticity); steps are capped
+    at 20 % of l1, and an iterate at the Gent lock is pulled back halfway to the last admissible one.
+    Returns (l1, sigma1, sigma2) at the accepted iterate (its error is below the last step, < tol l1)."""
+    l1 = np.array(guess, dtype=float)
+    good = None
+    for _ in range(max_iter):
+        S1, S2, H11 = springs.stress(l1, l2, r1, r2, phi)
+        if not np.all(np.isfinite(S1)):
+            if good is None:
+                l1 = np.where(np.isfinite(S1), l1, 0.8 * l1)
+            else:
+                l1 = np.where(np.isfinite(S1), l1, 0.5 * (l1 + good))
+            continue
+        fp = (H11 - S1) / (l1 * l1)
+        if np.any(fp <= 0):
+            raise ShootingFailure("sigma1/l1 not increasing in l1 (loss of ellipticity)")
+        step = (w - S1 / l1) / fp
+        step = np.clip(step, -0.2 * l1, 0.2 * l1)
+        if np.all(np.abs(step) < tol * l1):
+            return l1, S1, S2
+        good = l1
+        l1 = l1 + step
+    raise ShootingFailure("no l1 for the meridional force")
+
+
+# ====================================================================== one shot
+@dataclass(frozen=True)
+class Shot:
+    """The end of the trajectories of one solve_ivp call (arrays over the stacked trajectories)."""
+
+    x1: np.ndarray  # x(1)
+    z1: np.ndarray  # z(1) - z(0): minus the pole height
+    V: np.ndarray  # enclosed volume
+    nfev: int
+    sol: object  # scipy OdeSolution (dense output) or None
+    h: np.ndarray | None = None  # the parameter perturbations of the stacked trajectories (set by Newton)
+
+
+class Shooter:
+    """Integrates the shape equations (module docstring) from the pole for given (lam, p) pairs."""
+
+    def __init__(self, material: Material, phi: float = 0.0, field: DashpotField | None = None,
+                 rtol: float = 1e-8, method: str = "DOP853"):
+        self.material = material
+        self.springs = Springs(material)
+        self.phi = float(phi)
+        self.field = field if field is not None else DashpotField.zero(material)
+        self.rtol = float(rtol)
+        self.atol = 1e-3 * self.rtol
+        self.method = method
+        self.eps = min(1e-3, 0.1 * np.sqrt(self.rtol))
+        self.nfev = 0  # right-hand-side evaluations (each a vector over the stacked trajectories)
+        self.shots = 0
+
+    def _ratios(self, X):
+        """Per-spring exp(-2 zeta(X)) (all ones without branches)."""
+        if self.material.n_branches == 0:
+            return self.springs.ratios((), ())
+        return self.springs.ratios(*self.field.at(X))
+
+    def pole_start(self, lam, p):
+        """State at X = eps from the pole series (module docstring)."""
+        lam = np.asarray(lam, dtype=float)
+        p = np.asarray(p, dtype=float)
+        r1, r2 = self._ratios(0.0)
+        S1, S2, _ = self.springs.stress(lam, lam, r1, r2, self.phi)
+        a = p * lam ** 3 / (S1 + S2)
+        e = self.eps
+        return np.stack([lam * e, -0.5 * lam * a * e * e, a * e, e * S1 / lam,
+                         0.25 * np.pi * lam ** 3 * a * e ** 4])
+
+    def rhs_factory(self, p):
+        springs, phi = self.springs, self.phi
+        K = len(p)
+        tol = min(1e-10, max(1e-14, 1e-4 * self.rtol))
+        # the last two inversions (X, l1): a secant predictor for the next one saves a Newton iteration
+        last = []
+
+        def rhs(X, y):
+            x, _, th, T, _ = y.reshape(5, K)
+            l2 = x / X
+            if (l2 <= 0).any() or (T <= 0).any():
+                raise ShootingFailure("slack or folded-back trajectory (T <= 0 or x <= 0)")
+            r1, r2 = self._ratios(X)
+            if len(last) == 2 and abs(last[1][0] - last[0][0]) > 1e-3 * abs(X - last[1][0]):
+                (xa, la), (xb, lb) = last
+                guess = lb + (lb - la) * ((X - xb) / (xb - xa))
+                guess = np.where(np.abs(guess - lb) < 0.2 * lb, guess, lb)
+            elif last:
+                guess = last[-1][1]
+            else:
+                guess = l2
+            l1, S1, S2 = invert_l1(springs, T / X, l2, r1, r2, phi, guess, tol)
+            if not last or X != last[-1][0]:
+                last.append((X, l1))
+                del last[:-2]
+            c, s = np.cos(th), np.sin(th)
+            out = np.empty((5, K))
+            out[0] = l1 * c
+            out[1] = -l1 * s
+            out[2] = (p * x * l1 - S2 * s / l2) / T
+            out[3] = S2 * c / l2
+            out[4] = np.pi * x * x * l1 * s
+            self.nfev += 1
+            return out.ravel()
+
+        return rhs
+
+    def shoot(self, lam, p, dense: bool = False) -> Shot:
+        """Integrate the stacked trajectories (lam_k, p_k) from X = eps to 1."""
+        lam = np.atleast_1d(np.asarray(lam, dtype=float))
+        p = np.atleast_1d(np.asarray(p, dtype=float)) * np.ones_like(lam)
+        y0 = self.pole_start(lam, p).ravel()
+        rhs = self.rhs_factory(p)
+        self.shots += 1
+        try:
+            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+                sol = solve_ivp(rhs, (self.eps, 1.0), y0, method=self.method, rtol=self.rtol, atol=self.atol,
+                                dense_output=dense)
+        except (ShootingFailure, FloatingPointError, ValueError) as exc:
+            raise ShootingFailure(str(exc)) from exc
+        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
+            raise ShootingFailure(f"integration failed: {sol.message}")
+        yend = sol.y[:, -1].reshape(5, len(lam))
+        return Shot(yend[0], yend[1], yend[4], sol.nfev, sol.sol if dense else None)
+
+    # ------------------------------------------------------------------ fields along X
+    def profile(self, lam: float, p: float, X) -> dict:
+        """x, z (z(1) = 0), theta, l1, l2, sigma1, sigma2 at the points X (X = 0 allowed: the pole)."""
+        shot = self.shoot([lam], [p], dense=True)
+        return self.fields(Equilibrium(lam, p, float(shot.V[0]), float(-shot.z1[0]), self.phi, 0, 1, 0, shot.sol), X)
+
+    def fields(self, eq: "Equilibrium", X) -> dict:
+        """The fields of an equilibrium (its dense solution's trajectories combined by eq.weights) at X."""
+        lam, pole_height, V = eq.lam, eq.pole_height, eq.V
+        X = np.asarray(X, dtype=float)
+        Xi = np.clip(X, self.eps, 1.0)
+        w = np.asarray(eq.weights)
+        y = np.tensordot(eq.sol(Xi).reshape(5, len(w), -1), w, axes=([1], [0]))  # (5, n)
+        x, z, th, T = y[0], y[1] + pole_height, y[2], y[3]
+        pole = X < self.eps
+        # inside the start interval use the series (the pole itself: l1 = l2 = lam)
+        x = np.where(pole, lam * X, x)
+        l2 = np.where(X > 0, x / np.where(X > 0, X, 1.0), lam)
+        if self.material.n_branches:
+            r1, r2 = self.springs.ratios(*self.field.at(X))
+        else:
+            r1, r2 = self.springs.ratios((), ())
+        w = np.where(X > 0, T / np.where(X > 0, X, 1.0), 0.0)
+        lam_arr = np.full_like(X, lam)
+        S1p, _, _ = self.springs.stress(lam_arr, lam_arr, r1, r2, self.phi)
+        w = np.where(pole, S1p / lam, w)
+        l1, S1, S2 = invert_l1(self.springs, w, l2, r1, r2, self.phi, l2.copy())
+        return {"X": X, "x": x, "z": z, "theta": th, "l1": l1, "l2": l2, "sigma1": S1, "sigma2": S2,
+                "V": V, "pole_height": pole_height}
+
+
+# ====================================================================== equilibria (Newton on lam, p)
+@dataclass(frozen=True)
+class Equilibrium:
+    """A shot equilibrium: pole stretch, pressure, volume, pole height; cost counters."""
+
+    lam: float
+    p: float
+    V: float
+    pole_height: float
+    phi: float
+    iterations: int
+    shots: int
+    nfev: int
+    sol: object = None  # dense output of the stacked trajectories
+    weights: tuple = (1.0,)  # the equilibrium's trajectory as a combination of the stacked ones
+
+
+def _newton(shooter: Shooter, lam, p, free, extra=None, tol=None, max_iter=30, step_cap=0.1, dense=False,
+            linear_finish=False):
+    """Newton on the clamp residual x(1) - 1 (and ``extra(V, p)`` when two unknowns are free).
+
+    ``free``: "lam", "p" or "lam,p". The Jacobian is a forward difference with the perturbed trajectories
+    integrated together with the base one (shared steps). Steps are capped (relative ``step_cap`` in lam
+    and in p), and halved when a trajectory fails. ``dense`` keeps the dense output (for ``fields``).
+
+    ``linear_finish``: when the Newton step d is so small that the residual after it, O(|d|^2), is below
+    ``tol``, take the step without another shot: the state at u + d is the stacked trajectories' linear
+    combination y_0 + sum_k (y_k - y_0) d_k / h_k (the same finite-difference sensitivities as the Jacobian)."""
+    tol = max(2e-14, 1e-3 * shooter.rtol) if tol is None else tol
+    names = free.split(",")
+    u = np.array([lam if n == "lam" else p for n in names], dtype=float)
+    shots0 = shooter.shots
+
+    def unpack(u):
+        d = dict(zip(names, u))
+        return d.get("lam", lam), d.get("p", p)
+
+    def evaluate(u, with_jac=True):
+        la, pa = unpack(u)
+        h = [1e-7 * max(1.0, abs(v)) for v in u]
+        lams, ps = [la], [pa]
+        if with_jac:
+            for k, n in enumerate(names):
+                lams.append(la + (h[k] if n == "lam" else 0.0))
+                ps.append(pa + (h[k] if n == "p" else 0.0))
+        shot = shooter.shoot(lams, ps, dense=dense)
+        P = np.array(ps)
+        r = [shot.x1 - 1.0]
+        if extra is not None:
+            r.append(extra(shot.V, P))
+        R = np.array(r)  # (n_res, K)
+        J = (R[:, 1:] - R[:, :1]) / np.array(h)[None, :] if with_jac else None
+        shot = replace(shot, h=np.array(h))
+        return R[:, 0], J, shot
+
+    r, J, shot = evaluate(u)
+    tiny = False  # the last step was at roundoff level, or the residual stalled at the integration's noise
+    for it in range(max_iter):
+        if np.max(np.abs(r)) < tol or tiny:
+            la, pa = unpack(u)
+            return Equilibrium(float(la), float(pa), float(shot.V[0]), float(-shot.z1[0]), shooter.phi, it,
+                               shooter.shots - shots0, shooter.nfev, shot.sol, (1.0,) + (0.0,) * len(names))
+        try:
+            d = np.linalg.solve(J, -r)
+        except np.linalg.LinAlgError as exc:
+            raise ShootingFailure("singular shooting Jacobian (a fold)") from exc
+        if linear_finish and float(np.max(np.abs(d) / np.maximum(np.abs(u), 1.0))) ** 2 < tol:
+            w = d / shot.h
+            weights = (1.0 - float(np.sum(w)),) + tuple(float(v) for v in w)
+            la, pa = unpack(u + d)
+            return Equilibrium(float(la), float(pa), float(np.dot(weights, shot.V)), float(-np.dot(weights, shot.z1)),
+                               shooter.phi, it + 1, shooter.shots - shots0, shooter.nfev, shot.sol, weights)
+        cap = step_cap * np.maximum(np.abs(u), 1.0)
+        scale = min(1.0, float(np.min(cap / np.maximum(np.abs(d), 1e-300))))
+        d = d * scale
+        for _ in range(20):
+            try:
+                r_new, J_new, shot_new = evaluate(u + d)
+            except ShootingFailure:
+                d = 0.5 * d
+                continue
+            if np.max(np.abs(r_new)) < 2.0 * np.max(np.abs(r)) + tol or scale < 1.0:
+                break
+            d = 0.5 * d
+        else:
+            raise ShootingFailure("Newton: no admissible step")
+        # a new step sequence changes x(1) by ~ rtol: below ~ 10 rtol a residual that no longer falls is noise
+        stalled = np.max(np.abs(r_new)) > 0.25 * np.max(np.abs(r)) and np.max(np.abs(r_new)) < 10 * shooter.rtol
+        tiny = bool(np.all(np.abs(d) < 1e-13 * np.maximum(np.abs(u), 1.0))) or bool(stalled)
+        u, r, J, shot = u + d, r_new, J_new, shot_new
+    raise ShootingFailure(f"Newton did not converge (residual {np.max(np.abs(r)):.2e})")
+
+
+def pressure_at_stretch(shooter: Shooter, lam: float, p_guess: float, **kw) -> Equilibrium:
+    """The equilibrium with pole stretch lam: p from x(1) = 1 (a point of the p-V curve)."""
+    return _newton(shooter, lam, p_guess, "p", **kw)
+
+
+def stretch_at_pressure(shooter: Shooter, p: float, lam_guess: float, **kw) -> Equilibrium:
+    """Pressure control: lam from x(1) = 1 at given p (the root nearest lam_guess)."""
+    return _newton(shooter, lam_guess, p, "lam", **kw)
+
+
+def at_volume(shooter: Shooter, V: float, lam_guess: float, p_guess: float, **kw) -> Equilibrium:
+    """Volume control: (lam, p) from x(1) = 1 and V = V* (no folds in V on the curves of interest)."""
+    return _newton(shooter, lam_guess, p_guess, "lam,p", extra=lambda Vs, P: (Vs - V) / max(1.0, V), **kw)
+
+
+def fixed_air(shooter: Shooter, gas: FixedAir, lam_guess: float, p_guess: float, **kw) -> Equilibrium:
+    """Fixed amount of air: (lam, p) from x(1) = 1 and (p + p_atm)(V + Vc)^kappa = C (paper 2.19)."""
+    C = gas.content
+
+    def law(Vs, P):
+        return ((P + gas.p_atm) * (Vs + gas.chamber_volume) ** gas.kappa - C) / C
+
+    return _newton(shooter, lam_guess, p_guess, "lam,p", extra=law, **kw)
+
+
+# ====================================================================== p-V curves
+@dataclass(frozen=True)
+class PVCurve:
+    """The p-V curve parametrised by the pole stretch (x(1) = 1 solved for p at each lam)."""
+
+    lam: np.ndarray
+    p: np.ndarray
+    V: np.ndarray
+    pole_height: np.ndarray
+    stop_reason: str
+
+
+def pv_curve(shooter: Shooter, lams, p_guess: float = 0.3) -> PVCurve:
+    """p and V along the given increasing pole stretches, each Newton warm-started (secant predictor)
+    from the previous ones. Stops at the first lam without a solution (slack, lock) and says why."""
+    out_l, out_p, out_V, out_h = [], [], [], []
+    reason = "complete"
+    for lam in lams:
+        if len(out_p) >= 2:
+            guess = out_p[-1] + (out_p[-1] - out_p[-2]) * (lam - out_l[-1]) / (out_l[-1] - out_l[-2])
+        elif out_p:
+            guess = out_p[-1]
+        else:
+            guess = p_guess
+        try:
+            eq = pressure_at_stretch(shooter, float(lam), float(guess))
+        except ShootingFailure as exc:
+            reason = f"stopped at lam = {lam:.6g}: {exc}"
+            break
+        out_l.append(eq.lam)
+        out_p.append(eq.p)
+        out_V.append(eq.V)
+        out_h.append(eq.pole_height)
+    return PVCurve(np.array(out_l), np.array(out_p), np.array(out_V), np.array(out_h), reason)
+
+
+def first_peak(shooter: Shooter, lam_lo: float = 1.05, lam_hi: float = 2.5, n_scan: int = 30,
+               xtol: float = 1e-5) -> Equilibrium:
+    """The first local maximum of p along the curve (the pressure peak, a fold under pressure control): a scan
+    in lam, then Brent's bounded maximisation of p(lam), each evaluation a Newton in p warm-started by
+    interpolation. p is stationary there, so its error is ~ p'' xtol^2 / 2."""
+    lams = np.linspace(lam_lo, lam_hi, n_scan)
+    cur = pv_curve(shooter, lams)
+    i = next((j for j in range(1, len(cur.p) - 1) if cur.p[j] >= cur.p[j - 1] and cur.p[j] >= cur.p[j + 1]), None)
+    if i is None:
+        raise ShootingFailure("no pressure peak in the scanned stretch range")
+    a, b = float(cur.lam[i - 1]), float(cur.lam[i + 1])
+    memo = {}
+
+    def p_of(lam):
+        if lam not in memo:
+            guess = float(np.interp(lam, cur.lam, cur.p))
+            memo[lam] = pressure_at_stretch(shooter, lam, guess)
+        return memo[lam].p
+
+    best = minimize_scalar(lambda lam: -p_of(float(lam)), bounds=(a, b), method="bounded",
+                           options={"xatol": xtol})
+    return memo[float(best.x)] if float(best.x) in memo else pressure_at_stretch(shooter, float(best.x), -best.fun)
+
+
+def inflate_to(shooter: Shooter, p0: float, lam_lo: float = 1.0, dlam: float = 0.05) -> Equilibrium:
+    """The first-branch (pre-peak, stable) state at pressure p0: march lam up the curve until p >= p0, then
+    Newton in lam from the bracket (the pump inflates through stable states from the flat membrane)."""
+    lam, prev = lam_lo + dlam, None
+    guess = 0.3
+    while lam < 10.0:
+        eq = pressure_at_stretch(shooter, lam, guess)
+        if eq.p >= p0:
+            break
+        if prev is not None and eq.p < prev.p:
+            raise ShootingFailure(f"p0 = {p0} is above the first pressure peak (~{prev.p:.5f})")
+        guess = eq.p + (eq.p - prev.p) if prev is not None else eq.p
+        prev = eq
+        lam += dlam
+    else:
+        raise ShootingFailure("no inflation to p0 below lam = 10")
+    lo = prev.lam if prev is not None else lam_lo
+    plo = prev.p if prev is not None else 0.0
+    lam_guess = lo + (lam - lo) * (p0 - plo) / (eq.p - plo)
+    return stretch_at_pressure(shooter, p0, lam_guess, step_cap=0.25 * dlam)
+
+
+# ====================================================================== time stepping (paper section 2)
+@dataclass(frozen=True)
+class TransientResult:
+    """V(t), p(t), pole stretch at the output times; the dashpot node values; cost counters."""
+
+    t: np.ndarray
+    V: np.ndarray
+    p: np.ndarray
+    lam: np.ndarray
+    nodes: np.ndarray
+    zeta1: np.ndarray  # (n_out, nb, M)
+    zeta2: np.ndarray
+    status: str
+    wall_s: float
+    rhs_evals: int  # outer (time) right-hand sides = equilibrium solves
+    shots: int
+    V0: float
+
+
+def graded_nodes(M: int, grading: float = 1.5) -> np.ndarray:
+    """M nodes in [0, 1], denser at the pole (the same smooth map as Grid.graded)."""
+    s = np.linspace(0.0, 1.0, M)
+    X = np.expm1(grading * s) / np.expm1(grading)
+    X[0], X[-1] = 0.0, 1.0
+    return X
+
+
+def run_transient(material: Material, p0: float, chamber_volume: float, phi: float, t_out, M: int = 17,
+                  rtol: float = 1e-8, time_rtol: float | None = None, p_atm: float = 100.0,
+                  switch_steps: int = 6) -> TransientResult:
+    """Constant voltage phi switched on at t = 0+ with a fixed amount of air (paper figs. 9-11).
+
+    Inflate at phi = 0, xi = 1 to p0 (the first branch); the gas line through (V0, p0); switch the voltage on
+    at frozen xi = 1 in ``switch_steps`` steps of phi; then advance zeta on M graded nodes by RK45 in t
+    (tolerance ``time_rtol``, default 10 rtol) with the shape re-shot (fixed air: lam and p) at every stage.
+    The run ends at t_out[-1] or, with status "fold", when no equilibrium is found near the last one
+    (the snap-through: this baseline does not land)."""
+    t0 = _time.perf_counter()
+    t_out = np.asarray(t_out, dtype=float)
+    nodes = graded_nodes(M)
+    nb = material.n_branches
+    zero = np.zeros((nb, M))
+    sh = Shooter(material, 0.0, DashpotField(nodes, zero, zero), rtol)
+    eq = inflate_to(sh, p0)
+    V0 = eq.V
+    gas = FixedAir.through(p0, V0, chamber_volume, p_atm)
+    for ph in np.linspace(0.0, phi, switch_steps + 1)[1:]:
+        sh.phi = float(ph)
+        eq = fixed_air(sh, gas, eq.lam, eq.p)
+    hist = [(0.0, eq.lam, eq.p)]  # (t, lam, p) of recent solves: a polynomial predictor in t for Newton
+    n_rhs = [0]
+    tol = 0.1 * rtol
+
+    def predict(t):
+        ts = np.array([h[0] for h in hist])
+        if len(ts) == 1:
+            return hist[0][1], hist[0][2]
+        deg = min(len(ts) - 1, 2)
+        if np.ptp(ts) < 1e-12:
+            return hist[-1][1], hist[-1][2]
+        c = np.polyfit(ts - ts[-1], np.array([[h[1], h[2]] for h in hist]), deg)
+        return tuple(np.polyval(c[:, j], t - ts[-1]) for j in range(2))
+
+    def equilibrium(t, zeta):
+        z1, z2 = zeta[: nb * M].reshape(nb, M), zeta[nb * M:].reshape(nb, M)
+        sh.field = DashpotField(nodes, z1, z2)
+        lam_g, p_g = predict(t)
+        kw = dict(step_cap=0.02, dense=True, linear_finish=True, tol=tol)
+        try:
+            e = fixed_air(sh, gas, lam_g, p_g, **kw)
+        except ShootingFailure:
+            e = fixed_air(sh, gas, hist[-1][1], hist[-1][2], **kw)
+        if all(abs(t - h[0]) > 1e-14 for h in hist):
+            hist.append((t, e.lam, e.p))
+            hist.sort()
+            # keep the three latest times around t (RK stages go back and forth inside a step)
+            del hist[:-3]
+        return e, z1, z2
+
+    def rates(t, zeta):
+        n_rhs[0] += 1
+        e, z1, z2 = equilibrium(t, zeta)
+        f = sh.fields(e, nodes)
+        resp = response(material, f["l1"], f["l2"], z1, z2, sh.phi)
+        r1, r2 = dashpot_rates(material, resp)
+        return np.concatenate([r1.ravel(), r2.ravel()])
+
+    y0 = np.zeros(2 * nb * M)
+    status = "complete"
+    try:
+        sol = solve_ivp(rates, (0.0, float(t_out[-1])), y0, method="RK45",
+                        rtol=time_rtol if time_rtol is not None else 10 * rtol, atol=1e-3 * (time_rtol or 10 * rtol),
+                        dense_output=True)
+        if sol.status != 0:
+            status = f"failed: {sol.message}"
+    except ShootingFailure as exc:
+        status = f"fold: {exc}"
+        sol = None
+    Vs, ps, ls, Z1, Z2 = [], [], [], [], []
+    if sol is not None:
+        hist[:] = [(0.0, eq.lam, eq.p)]
+        for t in t_out:
+            e, z1, z2 = equilibrium(t, sol.sol(t))
+            Vs.append(e.V)
+            ps.append(e.p)
+            ls.append(e.lam)
+            Z1.append(z1)
+            Z2.append(z2)
+    return TransientResult(t_out[: len(Vs)], np.array(Vs), np.array(ps), np.array(ls), nodes, np.array(Z1),
+                           np.array(Z2), status, _time.perf_counter() - t0, n_rhs[0], sh.shots, V0)
