@@ -44,6 +44,7 @@ interpolated by a cubic spline that is even at the pole (zero slope at X = 0); t
 
 from __future__ import annotations
 
+import math
 import time as _time
 from bisect import bisect_right
 from dataclasses import dataclass, replace
@@ -79,12 +80,21 @@ class DashpotField:
         self._c = sp.c  # (4, M-1, 2 nb)
         self._x = sp.x
         self._xl = list(sp.x)
+        self._cl = sp.c.tolist()
 
     @classmethod
     def zero(cls, material: Material, nodes=None):
         nodes = np.linspace(0.0, 1.0, 5) if nodes is None else nodes
         z = np.zeros((material.n_branches, len(nodes)))
         return cls(nodes, z, z)
+
+    def at_scalar(self, X: float):
+        """(zeta1, zeta2) at one point as Python lists (the shooting's hot path)."""
+        i = min(max(bisect_right(self._xl, X) - 1, 0), len(self._xl) - 2)
+        d = X - self._xl[i]
+        c0, c1, c2, c3 = self._cl[0][i], self._cl[1][i], self._cl[2][i], self._cl[3][i]
+        v = [((c0[j] * d + c1[j]) * d + c2[j]) * d + c3[j] for j in range(2 * self.nb)]
+        return v[: self.nb], v[self.nb:]
 
     def at(self, X):
         """(zeta1, zeta2) at scalar or array X: each of shape (nb,) or (nb, len(X))."""
@@ -222,39 +232,99 @@ class Shooter:
                          0.25 * np.pi * lam ** 3 * a * e ** 4])
 
     def rhs_factory(self, p):
-        springs, phi = self.springs, self.phi
+        """The right-hand side for K stacked trajectories, in plain Python floats.
+
+        A shot needs the right-hand side a few hundred times for a handful of trajectories; numpy's per-call
+        overhead on such tiny vectors costs ~10x the arithmetic, so the hot path (the l1 inversion and the
+        shape equations) loops over the trajectories with scalars. It is the law of ``Springs.stress``
+        (tests/test_shooting.py checks both against material.response)."""
         K = len(p)
+        ps = [float(v) for v in p]
+        phi2 = self.phi * self.phi
         tol = min(1e-10, max(1e-14, 1e-4 * self.rtol))
-        # the last two inversions (X, l1): a secant predictor for the next one saves a Newton iteration
-        last = []
+        mus = [float(v) for v in self.springs.mu[:, 0]]
+        jls = [float(v) for v in self.springs.jlim[:, 0]]
+        n_eq = self.springs.eq
+        nb = self.material.n_branches
+        field = self.field
+        zero_field = nb == 0 or (not np.any(field.zeta1) and not np.any(field.zeta2))
+        ones = [(mus[i], jls[i], 1.0, 1.0) for i in range(len(mus))]
+        # per trajectory, the last two inversions (X, l1): a secant predictor saves a Newton iteration
+        hist = [[] for _ in range(K)]
+        pi = math.pi
 
         def rhs(X, y):
-            x, _, th, T, _ = y.reshape(5, K)
-            l2 = x / X
-            if (l2 <= 0).any() or (T <= 0).any():
-                raise ShootingFailure("slack or folded-back trajectory (T <= 0 or x <= 0)")
-            r1, r2 = self._ratios(X)
-            if len(last) == 2 and abs(last[1][0] - last[0][0]) > 1e-3 * abs(X - last[1][0]):
-                (xa, la), (xb, lb) = last
-                guess = lb + (lb - la) * ((X - xb) / (xb - xa))
-                guess = np.where(np.abs(guess - lb) < 0.2 * lb, guess, lb)
-            elif last:
-                guess = last[-1][1]
+            if zero_field:
+                springs = ones
             else:
-                guess = l2
-            l1, S1, S2 = invert_l1(springs, T / X, l2, r1, r2, phi, guess, tol)
-            if not last or X != last[-1][0]:
-                last.append((X, l1))
-                del last[:-2]
-            c, s = np.cos(th), np.sin(th)
-            out = np.empty((5, K))
-            out[0] = l1 * c
-            out[1] = -l1 * s
-            out[2] = (p * x * l1 - S2 * s / l2) / T
-            out[3] = S2 * c / l2
-            out[4] = np.pi * x * x * l1 * s
+                z1, z2 = field.at_scalar(X)
+                springs = ones[:n_eq] + [(mus[n_eq + b], jls[n_eq + b], math.exp(-2.0 * z1[b]),
+                                          math.exp(-2.0 * z2[b])) for b in range(nb)]
+            out = [0.0] * (5 * K)
+            for k in range(K):
+                x, th, T = y[k], y[2 * K + k], y[3 * K + k]
+                l2 = x / X
+                if not (l2 > 0.0 and T > 0.0):
+                    raise ShootingFailure("slack or folded-back trajectory (T <= 0 or x <= 0)")
+                w = T / X
+                h = hist[k]
+                if len(h) == 2 and abs(h[1][0] - h[0][0]) > 1e-3 * abs(X - h[1][0]):
+                    (xa, la), (xb, lb) = h
+                    l1 = lb + (lb - la) * ((X - xb) / (xb - xa))
+                    if abs(l1 - lb) > 0.2 * lb:
+                        l1 = lb
+                elif h:
+                    l1 = h[-1][1]
+                else:
+                    l1 = l2
+                q2 = l2 * l2
+                good = None
+                for _it in range(60):
+                    q1 = l1 * l1
+                    S1 = S2 = H11 = 0.0
+                    locked = False
+                    for mu, jl, r1, r2 in springs:  # Gent springs (paper 2.10, 2.11)
+                        a1, a2 = q1 * r1, q2 * r2
+                        c = 1.0 / (a1 * a2)
+                        g = 1.0 - (a1 + a2 + c - 3.0) / jl
+                        if g <= 0.0:
+                            locked = True
+                            break
+                        m = mu / g
+                        d1 = a1 - c
+                        S1 += m * d1
+                        S2 += m * (a2 - c)
+                        H11 += 2.0 * m * (a1 + c + d1 * d1 / (jl * g))
+                    if locked:  # past the Gent lock: back towards the last admissible iterate
+                        l1 = 0.8 * l1 if good is None else 0.5 * (l1 + good)
+                        continue
+                    el = phi2 * q1 * q2
+                    S1 -= el
+                    S2 -= el
+                    fp = (H11 - 2.0 * el - S1) / q1
+                    if not fp > 0.0:
+                        raise ShootingFailure("sigma1/l1 not increasing in l1 (loss of ellipticity)")
+                    step = (w - S1 / l1) / fp
+                    cap = 0.2 * l1
+                    step = cap if step > cap else (-cap if step < -cap else step)
+                    if abs(step) < tol * l1:
+                        break
+                    good = l1
+                    l1 += step
+                else:
+                    raise ShootingFailure("no l1 for the meridional force")
+                if not h or X != h[-1][0]:
+                    h.append((X, l1))
+                    if len(h) > 2:
+                        del h[0]
+                c, s = math.cos(th), math.sin(th)
+                out[k] = l1 * c
+                out[K + k] = -l1 * s
+                out[2 * K + k] = (ps[k] * x * l1 - S2 * s / l2) / T
+                out[3 * K + k] = S2 * c / l2
+                out[4 * K + k] = pi * x * x * l1 * s
             self.nfev += 1
-            return out.ravel()
+            return np.array(out)
 
         return rhs
 
@@ -485,26 +555,30 @@ def first_peak(shooter: Shooter, lam_lo: float = 1.05, lam_hi: float = 2.5, n_sc
     return memo[float(best.x)] if float(best.x) in memo else pressure_at_stretch(shooter, float(best.x), -best.fun)
 
 
-def inflate_to(shooter: Shooter, p0: float, lam_lo: float = 1.0, dlam: float = 0.05) -> Equilibrium:
-    """The first-branch (pre-peak, stable) state at pressure p0: march lam up the curve until p >= p0, then
-    Newton in lam from the bracket (the pump inflates through stable states from the flat membrane)."""
-    lam, prev = lam_lo + dlam, None
-    guess = 0.3
+def inflate_to(shooter: Shooter, p0: float, lam_lo: float = 1.0, dlam: float = 0.15) -> Equilibrium:
+    """The first-branch (pre-peak, stable) state at pressure p0: march lam up the p-V curve until p >= p0
+    (each point a Newton in p, started by quadratic extrapolation), then Newton in lam from the inverse
+    interpolation of the bracket (the pump inflates through stable states from the flat membrane)."""
+    pts = [(lam_lo, 0.0)]
+    lam = lam_lo + dlam
     while lam < 10.0:
-        eq = pressure_at_stretch(shooter, lam, guess)
+        ls, ps = np.array([a for a, _ in pts]), np.array([b for _, b in pts])
+        guess = float(np.polyval(np.polyfit(ls[-3:], ps[-3:], min(2, len(ls) - 1)), lam)) if len(ls) > 1 else 0.3
+        eq = pressure_at_stretch(shooter, lam, max(guess, 1e-3))
         if eq.p >= p0:
             break
-        if prev is not None and eq.p < prev.p:
-            raise ShootingFailure(f"p0 = {p0} is above the first pressure peak (~{prev.p:.5f})")
-        guess = eq.p + (eq.p - prev.p) if prev is not None else eq.p
-        prev = eq
+        if eq.p < pts[-1][1]:
+            raise ShootingFailure(f"p0 = {p0} is above the first pressure peak (~{pts[-1][1]:.5f})")
+        pts.append((lam, eq.p))
         lam += dlam
     else:
         raise ShootingFailure("no inflation to p0 below lam = 10")
-    lo = prev.lam if prev is not None else lam_lo
-    plo = prev.p if prev is not None else 0.0
-    lam_guess = lo + (lam - lo) * (p0 - plo) / (eq.p - plo)
-    return stretch_at_pressure(shooter, p0, lam_guess, step_cap=0.25 * dlam)
+    ls = np.array([a for a, _ in pts[-2:]] + [lam])
+    ps = np.array([b for _, b in pts[-2:]] + [eq.p])
+    # inverse quadratic interpolation lam(p) through the last points (p increases along them)
+    lam_guess = float(np.polyval(np.polyfit(ps, ls, len(ps) - 1), p0))
+    lam_guess = min(max(lam_guess, ls[-2]), ls[-1])
+    return stretch_at_pressure(shooter, p0, lam_guess, step_cap=0.02)
 
 
 # ====================================================================== time stepping (paper section 2)
@@ -536,7 +610,7 @@ def graded_nodes(M: int, grading: float = 1.5) -> np.ndarray:
 
 def run_transient(material: Material, p0: float, chamber_volume: float, phi: float, t_out, M: int = 17,
                   rtol: float = 1e-8, time_rtol: float | None = None, p_atm: float = 100.0,
-                  switch_steps: int = 6) -> TransientResult:
+                  switch_steps: int = 3) -> TransientResult:
     """Constant voltage phi switched on at t = 0+ with a fixed amount of air (paper figs. 9-11).
 
     Inflate at phi = 0, xi = 1 to p0 (the first branch); the gas line through (V0, p0); switch the voltage on

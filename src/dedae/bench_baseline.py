@@ -1,0 +1,342 @@
+"""Baseline bench: the paper's method (shooting from the pole, dedae.shooting) against the FD membrane + IDA DAE.
+
+Both methods run side by side in one process over a ladder of settings; each point is (error, wall time),
+and the two work-precision curves are compared at equal error (log-log interpolation on each method's Pareto
+front). The bench reports; it asserts nothing.
+
+* S1 (paper fig. 9: k = 0.5, phi = 0.12 at t = 0+, fixed air Vc = 275, p0 = 1.9), the pre-snap window
+  t in [0, T] (T = 0.3, the snap-through is at t = 0.3118; quick: T = 0.15). Error: max relative error of V
+  at the output times. Reference: the DAE's Richardson extrapolation in N (two finest grids, tight rtol);
+  the tightest shooting point is reported against it as a cross-check of the reference itself.
+  Work includes the inflation to p0 and the voltage switch-on for both methods.
+* S3 (fig. 4: hyperelastic k = 1, phi = 0.17, the p-V curve under pressure control). The task: the pressures
+  of the curve's first two pressure folds (the first peak and the first valley of p), found by both methods
+  with the same algorithm: equilibria at prescribed pole stretch lam along a scan, then Brent's bounded
+  optimisation of p(lam) around each extremum (a fold value does not depend on the parametrisation). The FD
+  membrane's pole stretch is x_1 / X_1 (Newton on grad F - p grad V = 0 with x_1 = lam X_1, bordered).
+  Error: max relative error of the two fold pressures. Reference: the shooting at rtol 1e-11 (no grid:
+  its only error is the integration's); the FD Richardson value is reported against it.
+
+``run(outdir, quick)`` returns Markdown lines and writes baseline.csv; ``python -m dedae.bench_baseline OUTDIR
+[--quick]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse.linalg as spla
+from scipy.optimize import minimize_scalar
+
+from dedae import shooting as sh
+from dedae.equilibrium import Frozen, NoConvergence, inflate
+from dedae.grid import Grid
+from dedae.loading import Pressure, VoltageProgram
+from dedae.material import InadmissibleState, Material
+from dedae.membrane import Membrane
+from dedae.simulate import Scene, run_transient
+
+S1_PHI, S1_VC, S1_P0 = 0.12, 275.0, 1.9
+S3_PHI = 0.17
+S3_SCAN = np.linspace(1.1, 5.7, 13)  # pole stretches: the first peak (lam ~ 2.1) and valley (lam ~ 4.9) inside
+
+
+def _timed(fn):
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+# ====================================================================== S1
+def s1_dae(cells: int, rtol: float, t_out):
+    sc = Scene(name="S1", grid=Grid.graded(cells), chamber_volume=S1_VC, p0=S1_P0,
+               voltage=VoltageProgram("constant", phi=S1_PHI), t_end=float(t_out[-1]), outputs=tuple(t_out),
+               rtol=rtol, atol=rtol * 1e-2)
+    res, wall, cpu = _timed(lambda: run_transient(sc))
+    keep = np.isin(np.round(res.t, 12), np.round(t_out, 12))
+    t = res.t[keep][::-1]
+    # t = 0 is stored twice: before and after the voltage switch-on; the state after it is the one compared
+    _, last = np.unique(t, return_index=True)
+    V = res.scalars["V"][keep][::-1][last]
+    if len(V) != len(t_out) or res.status != "complete":
+        raise RuntimeError(f"DAE S1 run N = {cells}: {res.status}")
+    return V, wall, cpu, res.solver.steps
+
+
+def s1_shoot(M: int, rtol: float, t_out):
+    res, wall, cpu = _timed(lambda: sh.run_transient(Material.paper(0.5), S1_P0, S1_VC, S1_PHI, t_out, M=M,
+                                                     rtol=rtol))
+    if res.status != "complete":
+        raise RuntimeError(f"shooting S1 run M = {M}: {res.status}")
+    return res.V, wall, cpu, res.shots
+
+
+# ====================================================================== S3
+def fold_pressures(p_at, scan, n_folds: int = 2, xatol: float = 1e-5):
+    """The first ``n_folds`` local extrema of p(lam): a scan, then Brent on +-p in each bracketing interval.
+    ``p_at(lam)`` returns the pressure of the equilibrium with pole stretch lam (it warm-starts itself)."""
+    ps = [p_at(float(lam)) for lam in scan]
+    out = []
+    for i in range(1, len(ps) - 1):
+        peak = ps[i] >= ps[i - 1] and ps[i] >= ps[i + 1]
+        valley = ps[i] <= ps[i - 1] and ps[i] <= ps[i + 1]
+        if not (peak or valley):
+            continue
+        sgn = -1.0 if peak else 1.0
+        r = minimize_scalar(lambda lam: sgn * p_at(float(lam)), bounds=(scan[i - 1], scan[i + 1]),
+                            method="bounded", options={"xatol": xatol})
+        out.append(sgn * float(r.fun))
+        if len(out) == n_folds:
+            break
+    if len(out) < n_folds:
+        raise RuntimeError(f"found {len(out)} of {n_folds} pressure folds in the scan")
+    return np.array(out)
+
+
+def s3_shoot(rtol: float):
+    shooter = sh.Shooter(Material.paper(1.0), S3_PHI, rtol=rtol)
+    known: dict[float, float] = {}
+
+    def p_at(lam):
+        if known:
+            ks = np.array(sorted(known))
+            vs = np.array([known[k] for k in ks])
+            guess = float(np.interp(lam, ks, vs)) if len(ks) < 2 or ks[0] <= lam <= ks[-1] else \
+                float(np.polyval(np.polyfit(ks[-2:] if lam > ks[-1] else ks[:2],
+                                            vs[-2:] if lam > ks[-1] else vs[:2], 1), lam))
+        else:
+            guess = 0.3
+        eq = sh.pressure_at_stretch(shooter, lam, guess)
+        known[lam] = eq.p
+        return eq.p
+
+    folds, wall, cpu = _timed(lambda: fold_pressures(p_at, S3_SCAN))
+    return folds, wall, cpu, shooter.shots
+
+
+class FDPoleControl:
+    """The FD membrane at prescribed pole stretch: grad F - p grad V = 0 and x_1 = lam X_1, unknowns (q, p).
+
+    Newton on the bordered matrix [[K, -u], [e_x1^T, 0]] (Frozen.bordered with the constraint as last row),
+    warm-started from the stored state of the nearest pole stretch, linearly extrapolated in lam."""
+
+    def __init__(self, cells: int, phi: float, material: Material):
+        self.mem = Membrane(Grid.graded(cells), material)
+        self.phi = phi
+        self.X1 = float(self.mem.grid.nodes[1])
+        q, _ = inflate(self.mem, 0.3)  # a first inflated shape (phi = 0), corrected by the first Newton
+        self.states = {self.mem.pole_stretch(q): (q, 0.3)}
+        self.newton_iterations = 0
+
+    def solve(self, lam, q, p, tol=1e-10, max_iter=30):
+        mem, n = self.mem, self.mem.n
+        e = np.zeros(n)
+        e[1] = 1.0  # q[1] = x_1
+        for _ in range(max_iter):
+            prob = Frozen(mem, Pressure(p), self.phi)
+            g, K, u, _, _, _, ct = prob.terms(q)
+            c = q[1] - lam * self.X1
+            if prob.balanced(g, ct, tol) and abs(c) < 1e-13:
+                return q, p
+            A = prob.bordered(K, u, 0.0, last_row=e, corner=0.0)
+            d = spla.spsolve(A, -np.concatenate([g, [c]]))
+            if not np.all(np.isfinite(d)):
+                raise NoConvergence("singular pole-control matrix")
+            t = 1.0
+            while not np.isfinite(Frozen(mem, Pressure(p + t * d[n]), self.phi).potential(q + t * d[:n])):
+                t *= 0.5
+                if t < 1e-6:
+                    raise NoConvergence("no admissible step")
+            q, p = q + t * d[:n], p + t * d[n]
+            self.newton_iterations += 1
+        raise NoConvergence("pole-control Newton did not converge")
+
+    def p_at(self, lam):
+        keys = np.array(sorted(self.states))
+        j = int(np.argmin(np.abs(keys - lam)))
+        q, p = self.states[keys[j]]
+        if len(keys) > 1:  # secant predictor from the nearest two stored states
+            k = j - 1 if j > 0 and (lam < keys[j] or j == len(keys) - 1) else j + 1
+            (qa, pa), (qb, pb) = self.states[keys[k]], self.states[keys[j]]
+            w = (lam - keys[j]) / (keys[j] - keys[k])
+            if abs(w) <= 1.5:
+                q, p = qb + w * (qb - qa), pb + w * (pb - pa)
+        step = lam - keys[j]
+        for _ in range(8):  # substeps if a long jump fails
+            try:
+                qn, pn = self.solve(lam, q, p)
+                break
+            except (NoConvergence, InadmissibleState, RuntimeError, ValueError):
+                mid = keys[j] + 0.5 * step
+                self.p_at(float(mid))
+                keys = np.array(sorted(self.states))
+                j = int(np.argmin(np.abs(keys - lam)))
+                q, p = self.states[keys[j]]
+                step = lam - keys[j]
+        else:
+            raise NoConvergence(f"no FD equilibrium at pole stretch {lam}")
+        self.states[lam] = (qn, pn)
+        return pn
+
+
+def s3_fd(cells: int):
+    def work():
+        fd = FDPoleControl(cells, S3_PHI, Material.paper(1.0))
+        return fold_pressures(fd.p_at, S3_SCAN), fd
+
+    (folds, fd), wall, cpu = _timed(work)
+    return folds, wall, cpu, fd.newton_iterations
+
+
+# ====================================================================== comparison at equal error
+def pareto(points):
+    """(err, time) points -> the front: increasing time, strictly decreasing error."""
+    pts = sorted((t, e) for e, t in points if np.isfinite(e) and e > 0)
+    front, best = [], np.inf
+    for t, e in pts:
+        if e < best:
+            front.append((e, t))
+            best = e
+    return front
+
+
+def time_at_error(front, err):
+    """log-log interpolation of time against error on a Pareto front; None outside its range."""
+    es = np.log([e for e, _ in front])[::-1]
+    ts = np.log([t for _, t in front])[::-1]
+    le = np.log(err)
+    if len(es) < 2 or le < es[0] - 1e-12 or le > es[-1] + 1e-12:
+        return None
+    return float(np.exp(np.interp(le, es, ts)))
+
+
+def equal_error_ratios(dae_pts, shoot_pts, n_levels: int = 3):
+    """[(err, t_dae, t_shoot, t_dae / t_shoot)] at error levels inside both fronts' ranges."""
+    fa, fb = pareto(dae_pts), pareto(shoot_pts)
+    if len(fa) < 2 or len(fb) < 2:
+        return []
+    lo = max(min(e for e, _ in fa), min(e for e, _ in fb))
+    hi = min(max(e for e, _ in fa), max(e for e, _ in fb))
+    if lo >= hi:
+        return []
+    out = []
+    for err in np.geomspace(lo, hi, n_levels):
+        ta, tb = time_at_error(fa, err), time_at_error(fb, err)
+        if ta is not None and tb is not None:
+            out.append((float(err), ta, tb, ta / tb))
+    return out
+
+
+# ====================================================================== the bench
+def run(outdir: Path, quick: bool = False) -> list[str]:
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+    rows = []
+    if quick:
+        T, n_out = 0.15, 4
+        dae_ref, dae_ladder = (100, 200, 1e-8), [(25, 1e-6), (50, 1e-6), (100, 1e-7)]
+        shoot_ladder = [(7, 1e-5), (9, 1e-6)]
+        s3_rtols, s3_cells, s3_ref_rtol = [1e-4, 1e-6], [25, 50, 100, 200, 400], 1e-9
+    else:
+        T, n_out = 0.3, 7
+        dae_ref, dae_ladder = (200, 400, 1e-9), [(25, 1e-6), (50, 1e-6), (100, 1e-7), (200, 1e-8), (400, 1e-9)]
+        shoot_ladder = [(7, 1e-5), (9, 1e-6), (13, 1e-7), (17, 1e-8), (25, 1e-9)]
+        s3_rtols, s3_cells, s3_ref_rtol = [1e-3, 1e-4, 1e-5, 1e-6, 1e-8], [25, 50, 100, 200, 400, 800, 1600, 3200], 1e-11
+    t_out = np.linspace(0.0, T, n_out)
+
+    # ---------------- S1
+    n_half, n_fine, rtol_ref = dae_ref
+    Vh = s1_dae(n_half, rtol_ref, t_out)[0]
+    Vf = s1_dae(n_fine, rtol_ref, t_out)[0]
+    V_ref = Vf + (Vf - Vh) / 3.0  # second order in N (SPEC 2; tests/test_shooting.py checks the order)
+
+    def err_s1(V):
+        return float(np.max(np.abs(V - V_ref) / np.abs(V_ref)))
+
+    s1 = {"dae": [], "shooting": []}
+    for n, rtol in dae_ladder:
+        V, wall, cpu, work = s1_dae(n, rtol, t_out)
+        rows.append({"scene": "S1", "method": "dae", "resolution": n, "rtol": rtol, "wall_s": wall, "cpu_s": cpu,
+                     "work": work, "err": err_s1(V)})
+        s1["dae"].append(rows[-1])
+    for m, rtol in shoot_ladder:
+        V, wall, cpu, work = s1_shoot(m, rtol, t_out)
+        rows.append({"scene": "S1", "method": "shooting", "resolution": m, "rtol": rtol, "wall_s": wall,
+                     "cpu_s": cpu, "work": work, "err": err_s1(V)})
+        s1["shooting"].append(rows[-1])
+
+    # ---------------- S3
+    ref_folds = s3_shoot(s3_ref_rtol)[0]
+
+    def err_s3(f):
+        return float(np.max(np.abs(f - ref_folds) / np.abs(ref_folds)))
+
+    s3 = {"dae": [], "shooting": []}
+    fd_folds = {}
+    for n in s3_cells:
+        f, wall, cpu, work = s3_fd(n)
+        fd_folds[n] = f
+        rows.append({"scene": "S3", "method": "fd", "resolution": n, "rtol": np.nan, "wall_s": wall, "cpu_s": cpu,
+                     "work": work, "err": err_s3(f)})
+        s3["dae"].append(rows[-1])
+    for rtol in s3_rtols:
+        f, wall, cpu, work = s3_shoot(rtol)
+        rows.append({"scene": "S3", "method": "shooting", "resolution": 0, "rtol": rtol, "wall_s": wall,
+                     "cpu_s": cpu, "work": work, "err": err_s3(f)})
+        s3["shooting"].append(rows[-1])
+    nf, nh = s3_cells[-1], s3_cells[-2]
+    fd_rich = fd_folds[nf] + (fd_folds[nf] - fd_folds[nh]) / 3.0
+
+    with open(out / "baseline.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        wr.writeheader()
+        wr.writerows(rows)
+
+    # ---------------- report
+    lines = [f"# Baseline: shooting from the pole (the paper's method) vs FD + IDA ({'quick' if quick else 'full'})", "",
+             f"S1 (fig. 9, pre-snap window t in [0, {T:g}], {n_out} outputs): error = max relative error of V(t); "
+             f"reference = DAE Richardson from N = {n_half}, {n_fine} at rtol {rtol_ref:g}.",
+             f"S3 (fig. 4, k = 1, phi = {S3_PHI}): error = max relative error of the first two pressure folds; "
+             f"reference = shooting at rtol {s3_ref_rtol:g}: p_peak = {ref_folds[0]:.8f}, "
+             f"p_valley = {ref_folds[1]:.8f}; FD Richardson (N = {nh}, {nf}) differs by "
+             f"{np.max(np.abs(fd_rich - ref_folds) / ref_folds):.1e} (relative).", "",
+             "| scene | method | N or M | rtol | wall s | cpu s | work | rel. error |", "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        res = {"dae": f"N = {r['resolution']}", "fd": f"N = {r['resolution']}",
+               "shooting": f"M = {r['resolution']}" if r["resolution"] else "-"}[r["method"]]
+        rt = "-" if not np.isfinite(r["rtol"]) else f"{r['rtol']:g}"
+        lines.append(f"| {r['scene']} | {r['method']} | {res} | {rt} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | "
+                     f"{r['work']} | {r['err']:.2e} |")
+    lines += ["", "work: IDA steps (dae), Newton iterations (fd), shots = solve_ivp integrations (shooting).", "",
+              "## Time ratio at equal error (FD or DAE time / shooting time; > 1: shooting faster)", "",
+              "| scene | clock | rel. error | FD/DAE s | shooting s | ratio |", "|---|---|---|---|---|---|"]
+    for name, d in (("S1", s1), ("S3", s3)):
+        for clock in ("wall_s", "cpu_s"):
+            rat = equal_error_ratios([(r["err"], r[clock]) for r in d["dae"]],
+                                     [(r["err"], r[clock]) for r in d["shooting"]])
+            if not rat:
+                lines.append(f"| {name} | {clock[:-2]} | no overlap of the error ranges | | | |")
+            for err, ta, tb, q in rat:
+                lines.append(f"| {name} | {clock[:-2]} | {err:.1e} | {ta:.2f} | {tb:.2f} | {q:.2f} |")
+    lines += ["", f"Total wall time {time.perf_counter() - t_start:.1f} s."]
+    (out / "baseline.md").write_text("\n".join(lines) + "\n")
+    return lines
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m dedae.bench_baseline", description=__doc__.splitlines()[0])
+    ap.add_argument("outdir", type=Path)
+    ap.add_argument("--quick", action="store_true")
+    a = ap.parse_args(argv)
+    print("\n".join(run(a.outdir, a.quick)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

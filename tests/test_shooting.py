@@ -1,0 +1,112 @@
+"""The shooting solver (the paper's method, dedae.shooting) against the finite-difference membrane and the DAE.
+
+Two independent discretisations of one model must agree to the FD scheme's discretisation error, and their
+difference must shrink at the FD scheme's second order (SPEC.md section 2)."""
+
+import numpy as np
+import pytest
+
+from dedae import shooting as sh
+from dedae.equilibrium import Frozen, inflate
+from dedae.grid import Grid
+from dedae.loading import Pressure, VoltageProgram
+from dedae.material import Branch, Material, response
+from dedae.membrane import Membrane
+from dedae.simulate import Scene, run_transient
+
+
+def test_springs_restate_the_material_law():
+    """Shooting's fused spring sum equals material.response (sigma1, sigma2, and d sigma1 / d ln l1)."""
+    mat = Material(k=0.3, jlim=200.0, branches=(Branch(0.4, 150.0, 1.0), Branch(0.3, 270.0, 4.0)))
+    rng = np.random.default_rng(0)
+    l1, l2 = 1.0 + 2.0 * rng.random(7), 1.0 + 2.0 * rng.random(7)
+    z1, z2 = 0.3 * rng.random((2, 7)), 0.3 * rng.random((2, 7))
+    ref = response(mat, l1, l2, z1, z2, 0.13)
+    springs = sh.Springs(mat)
+    S1, S2, H11 = springs.stress(l1, l2, *springs.ratios(z1, z2), 0.13)
+    assert np.allclose(S1, ref.S[0], rtol=1e-13) and np.allclose(S2, ref.S[1], rtol=1e-13)
+    assert np.allclose(H11, ref.H[0], rtol=1e-13)
+    # and the inversion of the meridional force T / X = sigma1 / l1 recovers l1
+    got, _, _ = sh.invert_l1(springs, ref.S[0] / l1, l2, *springs.ratios(z1, z2), 0.13, 1.5 * np.ones(7))
+    assert np.allclose(got, l1, rtol=1e-12)
+
+
+def _smooth_field(X):
+    """A frozen, non-uniform dashpot field, even at the pole with xi1 = xi2 there (as relaxation makes it)."""
+    return 0.15 * np.cos(0.5 * np.pi * X), 0.15 - 0.2 * X * X
+
+
+CASES = {
+    "hyperelastic_phi0": (Material.paper(1.0), 0.0, 1.5, False),
+    "hyperelastic_phi0.1": (Material.paper(1.0), 0.1, 1.5, False),
+    "viscoelastic_frozen_xi_phi0.05": (Material.paper(0.5), 0.05, 1.2, True),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_static_equilibrium_agrees_with_fd_at_second_order(case):
+    mat, phi, p, with_field = CASES[case]
+    vols, poles = {}, {}
+    for n in (25, 50, 100):
+        grid = Grid.graded(n)
+        mem = Membrane(grid, mat)
+        z1 = z2 = None
+        if with_field:
+            f1, f2 = _smooth_field(grid.X_mid)
+            z1, z2 = f1[None], f2[None]
+        q, _ = inflate(mem, p, 0.0, z1, z2)
+        if phi:
+            q = Frozen(mem, Pressure(p), phi, z1, z2).newton(q)
+        vols[n], poles[n] = mem.volume(q), mem.pole_stretch(q)
+    field = None
+    if with_field:
+        nodes = np.linspace(0.0, 1.0, 41)  # the spline's own error (~1e-10) is far below the FD error
+        f1, f2 = _smooth_field(nodes)
+        field = sh.DashpotField(nodes, f1[None], f2[None])
+    shooter = sh.Shooter(mat, phi, field, rtol=1e-9)
+    eq = sh.stretch_at_pressure(shooter, p, poles[100])
+    d = {n: vols[n] - eq.V for n in vols}
+    # second order: the difference falls four-fold per halving of the cells
+    assert 3.6 < d[25] / d[50] < 4.4 and 3.6 < d[50] / d[100] < 4.4, d
+    # within the FD error model (relative error in V ~ 2.4 / N^2 on the graded grid)
+    for n in vols:
+        assert abs(d[n]) / eq.V < 2.4 / n ** 2
+    # the FD's Richardson extrapolation removes its leading error and meets the shooting far below it
+    rich = vols[100] + (vols[100] - vols[50]) / 3.0
+    assert abs(rich - eq.V) / eq.V < 2e-6, (rich, eq.V)
+    assert abs(poles[100] - eq.lam) < abs(poles[50] - eq.lam) < abs(poles[25] - eq.lam)
+
+
+def test_pv_curve_first_pressure_peak_phi0():
+    """Hyperelastic, phi = 0: the p(lam) curve passes the pressure fold; its first peak is 1.90869."""
+    shooter = sh.Shooter(Material.paper(1.0), 0.0, rtol=1e-7)
+    peak = sh.first_peak(shooter, 2.0, 2.6, 4)
+    assert peak.p == pytest.approx(1.90869, abs=1e-4)
+    # parametrised by the pole stretch the curve goes through the fold: p falls after it, V keeps growing
+    cur = sh.pv_curve(shooter, [peak.lam - 0.1, peak.lam, peak.lam + 0.1], p_guess=peak.p)
+    assert cur.p[0] < cur.p[1] and cur.p[2] < cur.p[1]
+    assert np.all(np.diff(cur.V) > 0)
+
+
+def test_time_stepping_matches_the_dae_on_s1():
+    """Scene S1 (fig. 9: phi = 0.12, Vc = 275, p0 = 1.9), V(t) up to t = 0.2: the shooting with dashpots on
+    nine nodes against the DAE on graded grids N = 25, 50. The raw N = 50 DAE is off by its O(N^-2) error;
+    its Richardson extrapolation and the shooting agree far more closely than that."""
+    t_out = np.array([0.0, 0.1, 0.2])
+    res = sh.run_transient(Material.paper(0.5), 1.9, 275.0, 0.12, t_out, M=9, rtol=1e-6)
+    assert res.status == "complete"
+    V = {}
+    for n in (25, 50):
+        scene = Scene(name="S1", grid=Grid.graded(n), chamber_volume=275.0,
+                      voltage=VoltageProgram("constant", phi=0.12), t_end=0.2, outputs=tuple(t_out),
+                      rtol=1e-7, atol=1e-9)
+        r = run_transient(scene)
+        keep = np.isin(np.round(r.t, 12), np.round(t_out, 12))
+        V[n] = r.scalars["V"][keep][-len(t_out):]
+    rich = V[50] + (V[50] - V[25]) / 3.0
+    raw_err = np.abs(V[50] - res.V) / res.V
+    rich_err = np.abs(rich - res.V) / res.V
+    assert np.all(raw_err < 2.4 / 50 ** 2)
+    assert np.all(rich_err < 0.25 * raw_err), (raw_err, rich_err)
+    assert np.all(rich_err < 2e-4)
+    assert np.all(np.diff(res.V) > 0)  # the balloon creeps: V grows as the dashpots relax
