@@ -395,7 +395,7 @@ class Equilibrium:
 
 
 def _newton(shooter: Shooter, lam, p, free, extra=None, tol=None, max_iter=30, step_cap=0.1, dense=False,
-            linear_finish=False):
+            linear_finish=False, max_halvings=20):
     """Newton on the clamp residual x(1) - 1 (and ``extra(V, p)`` when two unknowns are free).
 
     ``free``: "lam", "p" or "lam,p". The Jacobian is a forward difference with the perturbed trajectories
@@ -452,7 +452,7 @@ def _newton(shooter: Shooter, lam, p, free, extra=None, tol=None, max_iter=30, s
         cap = step_cap * np.maximum(np.abs(u), 1.0)
         scale = min(1.0, float(np.min(cap / np.maximum(np.abs(d), 1e-300))))
         d = d * scale
-        for _ in range(20):
+        for _ in range(max_halvings):
             try:
                 r_new, J_new, shot_new = evaluate(u + d)
             except ShootingFailure:
@@ -583,8 +583,21 @@ def inflate_to(shooter: Shooter, p0: float, lam_lo: float = 1.0, dlam: float = 0
 
 # ====================================================================== time stepping (paper section 2)
 @dataclass(frozen=True)
+class Snap:
+    """A snap-through found by the shooting: the last equilibrium before the fold and the landed one."""
+
+    t: float  # fold time (the last accepted time; the step past it had no equilibrium)
+    V_before: float
+    V_after: float
+    p_before: float
+    p_after: float
+    lam_before: float
+    lam_after: float
+
+
+@dataclass(frozen=True)
 class TransientResult:
-    """V(t), p(t), pole stretch at the output times; the dashpot node values; cost counters."""
+    """V(t), p(t), pole stretch at the output times; the dashpot node values; snaps; cost counters."""
 
     t: np.ndarray
     V: np.ndarray
@@ -593,9 +606,12 @@ class TransientResult:
     nodes: np.ndarray
     zeta1: np.ndarray  # (n_out, nb, M)
     zeta2: np.ndarray
+    snaps: tuple
     status: str
     wall_s: float
     rhs_evals: int  # outer (time) right-hand sides = equilibrium solves
+    steps: int  # accepted time steps
+    rejected: int  # rejected steps (error test or no equilibrium at a stage)
     shots: int
     V0: float
 
@@ -608,18 +624,61 @@ def graded_nodes(M: int, grading: float = 1.5) -> np.ndarray:
     return X
 
 
+# Dormand-Prince 5(4) (the RK45 pair), first same as last
+_DP_C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
+_DP_A = ((), (1 / 5,), (3 / 40, 9 / 40), (44 / 45, -56 / 15, 32 / 9),
+         (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
+         (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
+         (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84))
+_DP_E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+
+
+class NoEquilibrium(ShootingFailure):
+    """No equilibrium near the last one at a stage's dashpot state: the step went past a fold."""
+
+
+def land(shooter: Shooter, gas: FixedAir, lam: float, p: float, dlam_rel: float = 0.02, lam_max: float = 12.0):
+    """The state a snap-through lands on (SPEC 2: frozen xi, unchanged load, towards larger volume).
+
+    Along the frozen p(lam) curve (each point: x(1) = 1 solved for p), the gas-law residual
+    g = (p + p_atm)(V + Vc) - C is < 0 just past the fold (the fixed-air solution is lost there). Scan lam
+    upwards from the last equilibrium until g turns positive again, then refine the root by Newton in (lam, p)
+    from the interpolated bracket: the first fixed-air equilibrium beyond the fold."""
+    C = gas.content
+
+    def g_of(eq):
+        return (eq.p + gas.p_atm) * (eq.V + gas.chamber_volume) - C
+
+    prev = pressure_at_stretch(shooter, lam * (1 + dlam_rel), p)
+    gp = g_of(prev)
+    la = prev.lam
+    while la < lam_max:
+        la = la * (1 + dlam_rel)
+        cur = pressure_at_stretch(shooter, la, prev.p + (prev.p - p) * 0.0)
+        gc = g_of(cur)
+        if gp < 0 <= gc:
+            w = gp / (gp - gc)
+            lam_g = prev.lam + w * (cur.lam - prev.lam)
+            p_g = prev.p + w * (cur.p - prev.p)
+            return fixed_air(shooter, gas, lam_g, p_g, step_cap=0.01, dense=True)
+        prev, gp = cur, gc
+    raise ShootingFailure("no landing below lam_max (a runaway)")
+
+
 def run_transient(material: Material, p0: float, chamber_volume: float, phi: float, t_out, M: int = 17,
                   rtol: float = 1e-8, time_rtol: float | None = None, p_atm: float = 100.0,
-                  switch_steps: int = 3) -> TransientResult:
+                  switch_steps: int = 3, snap: str = "land", h_min: float = 1e-6) -> TransientResult:
     """Constant voltage phi switched on at t = 0+ with a fixed amount of air (paper figs. 9-11).
 
     Inflate at phi = 0, xi = 1 to p0 (the first branch); the gas line through (V0, p0); switch the voltage on
-    at frozen xi = 1 in ``switch_steps`` steps of phi; then advance zeta on M graded nodes by RK45 in t
-    (tolerance ``time_rtol``, default 10 rtol) with the shape re-shot (fixed air: lam and p) at every stage.
-    The run ends at t_out[-1] or, with status "fold", when no equilibrium is found near the last one
-    (the snap-through: this baseline does not land)."""
+    at frozen xi = 1 in ``switch_steps`` steps of phi; then advance zeta on M graded nodes by an adaptive
+    Dormand-Prince 5(4) method in t (tolerance ``time_rtol``, default 10 rtol), the shape re-shot (fixed air:
+    lam and p) at every stage. A step with a stage that has no equilibrium near the last one is rejected
+    like one that fails the error test; when such steps shrink below ``h_min`` the run is at a fold: with
+    ``snap="land"`` the state lands (``land``) and time stepping goes on from there, with ``"stop"`` it ends."""
     t0 = _time.perf_counter()
     t_out = np.asarray(t_out, dtype=float)
+    t_end = float(t_out[-1])
     nodes = graded_nodes(M)
     nb = material.n_branches
     zero = np.zeros((nb, M))
@@ -630,64 +689,110 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
     for ph in np.linspace(0.0, phi, switch_steps + 1)[1:]:
         sh.phi = float(ph)
         eq = fixed_air(sh, gas, eq.lam, eq.p)
-    hist = [(0.0, eq.lam, eq.p)]  # (t, lam, p) of recent solves: a polynomial predictor in t for Newton
-    n_rhs = [0]
-    tol = 0.1 * rtol
+    tol_t = time_rtol if time_rtol is not None else 10 * rtol
+    tol_eq = 0.1 * rtol
+    hist = [(0.0, eq.lam, eq.p)]  # (t, lam, p) of recent accepted solves: a polynomial predictor in t
+    counters = {"rhs": 0}
 
     def predict(t):
         ts = np.array([h[0] for h in hist])
-        if len(ts) == 1:
-            return hist[0][1], hist[0][2]
-        deg = min(len(ts) - 1, 2)
-        if np.ptp(ts) < 1e-12:
+        if len(ts) == 1 or np.ptp(ts) < 1e-12:
             return hist[-1][1], hist[-1][2]
-        c = np.polyfit(ts - ts[-1], np.array([[h[1], h[2]] for h in hist]), deg)
+        c = np.polyfit(ts - ts[-1], np.array([[h[1], h[2]] for h in hist]), min(len(ts) - 1, 2))
         return tuple(np.polyval(c[:, j], t - ts[-1]) for j in range(2))
 
+    def split(zeta):
+        return zeta[: nb * M].reshape(nb, M), zeta[nb * M:].reshape(nb, M)
+
     def equilibrium(t, zeta):
-        z1, z2 = zeta[: nb * M].reshape(nb, M), zeta[nb * M:].reshape(nb, M)
-        sh.field = DashpotField(nodes, z1, z2)
+        sh.field = DashpotField(nodes, *split(zeta))
         lam_g, p_g = predict(t)
-        kw = dict(step_cap=0.02, dense=True, linear_finish=True, tol=tol)
+        # few iterations: from the predictor Newton converges in one or two; a stage past a fold should fail fast
+        kw = dict(step_cap=0.02, dense=True, linear_finish=True, tol=tol_eq, max_iter=6, max_halvings=3)
         try:
-            e = fixed_air(sh, gas, lam_g, p_g, **kw)
-        except ShootingFailure:
-            e = fixed_air(sh, gas, hist[-1][1], hist[-1][2], **kw)
-        if all(abs(t - h[0]) > 1e-14 for h in hist):
-            hist.append((t, e.lam, e.p))
-            hist.sort()
-            # keep the three latest times around t (RK stages go back and forth inside a step)
-            del hist[:-3]
-        return e, z1, z2
+            return fixed_air(sh, gas, lam_g, p_g, **kw)
+        except ShootingFailure as exc:
+            raise NoEquilibrium(str(exc)) from exc
 
     def rates(t, zeta):
-        n_rhs[0] += 1
-        e, z1, z2 = equilibrium(t, zeta)
+        """d zeta / dt at the nodes (paper 2.12-2.13) and the equilibrium they came from."""
+        counters["rhs"] += 1
+        e = equilibrium(t, zeta)
+        z1, z2 = split(zeta)
         f = sh.fields(e, nodes)
         resp = response(material, f["l1"], f["l2"], z1, z2, sh.phi)
         r1, r2 = dashpot_rates(material, resp)
-        return np.concatenate([r1.ravel(), r2.ravel()])
+        return np.concatenate([r1.ravel(), r2.ravel()]), e
 
-    y0 = np.zeros(2 * nb * M)
+    y = np.zeros(2 * nb * M)
+    t = 0.0
+    out_t, out_V, out_p, out_l, out_z1, out_z2 = [], [], [], [], [], []
+    snaps = []
+
+    def record(t, y, e):
+        z1, z2 = split(y)
+        out_t.append(t)
+        out_V.append(e.V)
+        out_p.append(e.p)
+        out_l.append(e.lam)
+        out_z1.append(z1.copy())
+        out_z2.append(z2.copy())
+
+    k1, e_cur = rates(t, y)
+    k_out = 0
+    while k_out < len(t_out) and t_out[k_out] <= 0.0:
+        record(0.0, y, e_cur)
+        k_out += 1
+    h = 1e-3 * max(t_end, 1e-3)
+    steps = rejected = 0
     status = "complete"
-    try:
-        sol = solve_ivp(rates, (0.0, float(t_out[-1])), y0, method="RK45",
-                        rtol=time_rtol if time_rtol is not None else 10 * rtol, atol=1e-3 * (time_rtol or 10 * rtol),
-                        dense_output=True)
-        if sol.status != 0:
-            status = f"failed: {sol.message}"
-    except ShootingFailure as exc:
-        status = f"fold: {exc}"
-        sol = None
-    Vs, ps, ls, Z1, Z2 = [], [], [], [], []
-    if sol is not None:
-        hist[:] = [(0.0, eq.lam, eq.p)]
-        for t in t_out:
-            e, z1, z2 = equilibrium(t, sol.sol(t))
-            Vs.append(e.V)
-            ps.append(e.p)
-            ls.append(e.lam)
-            Z1.append(z1)
-            Z2.append(z2)
-    return TransientResult(t_out[: len(Vs)], np.array(Vs), np.array(ps), np.array(ls), nodes, np.array(Z1),
-                           np.array(Z2), status, _time.perf_counter() - t0, n_rhs[0], sh.shots, V0)
+    while t < t_end * (1 - 1e-14):
+        t_next = t_out[k_out] if k_out < len(t_out) else t_end
+        hh = min(h, t_next - t)
+        try:
+            ks = [k1]
+            for i in range(1, 7):
+                yi = y + hh * sum(a * kk for a, kk in zip(_DP_A[i], ks))
+                ki, ei = rates(t + _DP_C[i] * hh, yi)
+                ks.append(ki)
+            y_new, e_new = yi, ei  # stage 7 is the new point (first same as last)
+            err_vec = hh * sum(c * kk for c, kk in zip(_DP_E, ks))
+            scale = 1e-3 * tol_t + tol_t * np.maximum(np.abs(y), np.abs(y_new))
+            err = float(np.sqrt(np.mean((err_vec / scale) ** 2)))
+        except NoEquilibrium:
+            rejected += 1
+            if hh < h_min * max(1.0, t_end):
+                # at a fold: the equilibrium is lost within h_min of t (paper fig. 9: the snap-through)
+                if snap != "land":
+                    snaps.append(Snap(t, e_cur.V, np.nan, e_cur.p, np.nan, e_cur.lam, np.nan))
+                    status = "stopped: snap_through"
+                    break
+                sh.field = DashpotField(nodes, *split(y))
+                try:
+                    landed = land(sh, gas, e_cur.lam, e_cur.p)
+                except ShootingFailure as exc:
+                    status = f"stopped: no landing ({exc})"
+                    break
+                snaps.append(Snap(t, e_cur.V, landed.V, e_cur.p, landed.p, e_cur.lam, landed.lam))
+                hist[:] = [(t, landed.lam, landed.p)]
+                k1, e_cur = rates(t, y)
+                h = 1e-3 * max(t_end, 1e-3)
+                continue
+            h = 0.25 * hh
+            continue
+        if err > 1.0:
+            rejected += 1
+            h = hh * max(0.2, 0.9 * err ** -0.2)
+            continue
+        t, y, k1, e_cur = t + hh, y_new, ks[-1], e_new
+        steps += 1
+        hist.append((t, e_cur.lam, e_cur.p))
+        del hist[:-3]
+        if k_out < len(t_out) and abs(t - t_out[k_out]) <= 1e-12 * max(1.0, t):
+            t = float(t_out[k_out])
+            record(t, y, e_cur)
+            k_out += 1
+        h = hh * min(5.0, 0.9 * err ** -0.2) if err > 0 else 5.0 * hh
+    return TransientResult(np.array(out_t), np.array(out_V), np.array(out_p), np.array(out_l), nodes,
+                           np.array(out_z1), np.array(out_z2), tuple(snaps), status,
+                           _time.perf_counter() - t0, counters["rhs"], steps, rejected, sh.shots, V0)
