@@ -114,3 +114,17 @@ def test_time_stepping_matches_the_dae_on_s1():
     assert np.all(rich_err < 2e-4)
     assert np.all(np.diff(Vs) > 0)  # the balloon creeps: V grows as the dashpots relax
     assert abs(res.snaps[0].t - t_snap[50]) < 1e-4, (res.snaps[0].t, t_snap)
+
+
+def test_equal_error_ratio_interpolates_the_pareto_fronts():
+    """bench_baseline's comparison: on power-law fronts the ratio at equal error is the analytic one, and a
+    dominated point (slower and less accurate) does not enter a front."""
+    from dedae.bench_baseline import equal_error_ratios
+
+    errs = np.geomspace(1e-6, 1e-2, 5)
+    dae = [(e, 0.1 * e ** -0.5) for e in errs] + [(1e-3, 50.0)]  # the last one is dominated
+    shoot = [(e, 0.5 * e ** -0.25) for e in errs]
+    rows = equal_error_ratios(dae, shoot)
+    assert rows and all(how == "interpolated" for *_, how in rows)
+    for err, ta, tb, q, _ in rows:
+        assert q == pytest.approx(0.2 * err ** -0.25, rel=1e-9)

@@ -34,7 +34,7 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import minimize_scalar
 
 from dedae import shooting as sh
-from dedae.equilibrium import Frozen, NoConvergence, inflate
+from dedae.equilibrium import Frozen, NoConvergence
 from dedae.grid import Grid
 from dedae.loading import Pressure, VoltageProgram
 from dedae.material import InadmissibleState, Material
@@ -129,8 +129,12 @@ class FDPoleControl:
         self.mem = Membrane(Grid.graded(cells), material)
         self.phi = phi
         self.X1 = float(self.mem.grid.nodes[1])
-        q, _ = inflate(self.mem, 0.3)  # a first inflated shape (phi = 0), corrected by the first Newton
-        self.states = {self.mem.pole_stretch(q): (q, 0.3)}
+        # a first shape: the spherical cap of the pole stretch 1.1 (the descent of ``inflate`` is slow on fine
+        # grids); the first pole-control Newton corrects it
+        grid = self.mem.grid
+        h = float(np.sqrt(1.1 ** 2 - 1.0) * 0.9)
+        q = grid.cap(h)
+        self.states = {self.mem.pole_stretch(q): (q, 0.4)}
         self.newton_iterations = 0
 
     def solve(self, lam, q, p, tol=1e-10, max_iter=30):
@@ -147,6 +151,8 @@ class FDPoleControl:
             d = spla.spsolve(A, -np.concatenate([g, [c]]))
             if not np.all(np.isfinite(d)):
                 raise NoConvergence("singular pole-control matrix")
+            if np.max(np.abs(d)) < 1e-12 * max(1.0, np.max(np.abs(q))) and abs(c) < 1e-12:
+                return q + d[:n], p + d[n]  # a step at roundoff level: the residual's floor on a fine grid
             t = 1.0
             while not np.isfinite(Frozen(mem, Pressure(p + t * d[n]), self.phi).potential(q + t * d[:n])):
                 t *= 0.5
@@ -156,7 +162,7 @@ class FDPoleControl:
             self.newton_iterations += 1
         raise NoConvergence("pole-control Newton did not converge")
 
-    def p_at(self, lam):
+    def p_at(self, lam, depth: int = 0):
         keys = np.array(sorted(self.states))
         j = int(np.argmin(np.abs(keys - lam)))
         q, p = self.states[keys[j]]
@@ -172,8 +178,10 @@ class FDPoleControl:
                 qn, pn = self.solve(lam, q, p)
                 break
             except (NoConvergence, InadmissibleState, RuntimeError, ValueError):
+                if depth > 6:
+                    raise
                 mid = keys[j] + 0.5 * step
-                self.p_at(float(mid))
+                self.p_at(float(mid), depth + 1)
                 keys = np.array(sorted(self.states))
                 j = int(np.argmin(np.abs(keys - lam)))
                 q, p = self.states[keys[j]]
@@ -191,6 +199,35 @@ def s3_fd(cells: int):
 
     (folds, fd), wall, cpu = _timed(work)
     return folds, wall, cpu, fd.newton_iterations
+
+
+def snap_table(t_end: float = 0.33) -> list[str]:
+    """S1 through the snap-through: fold time, V before/after the jump and V(t_end) for both methods."""
+    rows = []
+    for n in (100, 200, 400):
+        sc = Scene(name="S1", grid=Grid.graded(n), chamber_volume=S1_VC, p0=S1_P0,
+                   voltage=VoltageProgram("constant", phi=S1_PHI), t_end=t_end, outputs=(0.0, t_end),
+                   rtol=1e-8, atol=1e-10)
+        res, wall, cpu = _timed(lambda: run_transient(sc))
+        e = [e for e in res.events if e.kind == "snap_through"]
+        if not e:
+            continue
+        rows.append((f"DAE N = {n}", e[0].t, e[0].data["V_before"], e[0].data["V_after"], res.scalars["V"][-1], wall))
+    for m in (9, 13):
+        res, wall, cpu = _timed(lambda: sh.run_transient(Material.paper(0.5), S1_P0, S1_VC, S1_PHI,
+                                                         np.array([0.0, t_end]), M=m, rtol=1e-7))
+        if not res.snaps or res.status != "complete":
+            rows.append((f"shooting M = {m}: {res.status}", np.nan, np.nan, np.nan, np.nan, wall))
+            continue
+        s0 = res.snaps[0]
+        rows.append((f"shooting M = {m}, rtol 1e-7", s0.t, s0.V_before, s0.V_after, res.V[-1], wall))
+    lines = ["", f"## S1 through the snap-through (t in [0, {t_end}])", "",
+             "The DAE stops at its indicator threshold and extrapolates the fold time; the shooting rejects steps "
+             "without an equilibrium until they are shorter than 1e-6: V before the jump depends on how close to "
+             "the fold each stops (V ~ sqrt(t* - t)); V after and V(t_end) do not.", "",
+             "| method | fold t | V before | V after | V(t_end) | wall s |", "|---|---|---|---|---|---|"]
+    lines += [f"| {a} | {b:.6f} | {c:.5f} | {d:.5f} | {e:.5f} | {w:.2f} |" for a, b, c, d, e, w in rows]
+    return lines
 
 
 # ====================================================================== comparison at equal error
@@ -215,21 +252,36 @@ def time_at_error(front, err):
     return float(np.exp(np.interp(le, es, ts)))
 
 
+def extrapolated_time(front, err):
+    """Time at ``err`` from the log-log line through the front's two most accurate points (beyond its range)."""
+    (e1, t1), (e2, t2) = front[-2], front[-1]
+    slope = np.log(t2 / t1) / np.log(e2 / e1)
+    return float(t2 * (err / e2) ** slope)
+
+
 def equal_error_ratios(dae_pts, shoot_pts, n_levels: int = 3):
-    """[(err, t_dae, t_shoot, t_dae / t_shoot)] at error levels inside both fronts' ranges."""
+    """[(err, t_dae, t_shoot, t_dae / t_shoot, how)] at error levels inside both fronts' ranges
+    (how = "interpolated"); when the ranges do not overlap, at the more accurate front's least accurate point,
+    with the other front extrapolated along its last segment (how = "extrapolated")."""
     fa, fb = pareto(dae_pts), pareto(shoot_pts)
     if len(fa) < 2 or len(fb) < 2:
         return []
     lo = max(min(e for e, _ in fa), min(e for e, _ in fb))
     hi = min(max(e for e, _ in fa), max(e for e, _ in fb))
-    if lo >= hi:
-        return []
     out = []
-    for err in np.geomspace(lo, hi, n_levels):
-        ta, tb = time_at_error(fa, err), time_at_error(fb, err)
-        if ta is not None and tb is not None:
-            out.append((float(err), ta, tb, ta / tb))
-    return out
+    if lo < hi:
+        for err in np.geomspace(lo, hi, n_levels):
+            ta, tb = time_at_error(fa, err), time_at_error(fb, err)
+            if ta is not None and tb is not None:
+                out.append((float(err), ta, tb, ta / tb, "interpolated"))
+        return out
+    if min(e for e, _ in fb) < min(e for e, _ in fa):  # shooting more accurate: extrapolate the DAE/FD
+        err = fb[0][0]
+        ta, tb = extrapolated_time(fa, err), fb[0][1]
+    else:
+        err = fa[0][0]
+        ta, tb = fa[0][1], extrapolated_time(fb, err)
+    return [(float(err), ta, tb, ta / tb, "extrapolated")]
 
 
 # ====================================================================== the bench
@@ -240,13 +292,14 @@ def run(outdir: Path, quick: bool = False) -> list[str]:
     rows = []
     if quick:
         T, n_out = 0.15, 4
-        dae_ref, dae_ladder = (100, 200, 1e-8), [(25, 1e-6), (50, 1e-6), (100, 1e-7)]
-        shoot_ladder = [(7, 1e-5), (9, 1e-6)]
-        s3_rtols, s3_cells, s3_ref_rtol = [1e-4, 1e-6], [25, 50, 100, 200, 400], 1e-9
+        dae_ref, dae_ladder = (200, 400, 1e-9), [(25, 1e-6), (50, 1e-6), (100, 1e-7), (200, 1e-8)]
+        shoot_ladder = [(5, 1e-4), (7, 1e-5), (9, 1e-6)]
+        s3_rtols, s3_cells, s3_ref_rtol = [1e-3, 1e-4, 1e-6], [25, 50, 100, 200, 400], 1e-9
     else:
         T, n_out = 0.3, 7
-        dae_ref, dae_ladder = (200, 400, 1e-9), [(25, 1e-6), (50, 1e-6), (100, 1e-7), (200, 1e-8), (400, 1e-9)]
-        shoot_ladder = [(7, 1e-5), (9, 1e-6), (13, 1e-7), (17, 1e-8), (25, 1e-9)]
+        dae_ref = (400, 800, 1e-10)
+        dae_ladder = [(25, 1e-6), (50, 1e-6), (100, 1e-7), (200, 1e-8), (400, 1e-9), (800, 1e-9)]
+        shoot_ladder = [(5, 1e-4), (7, 1e-5), (9, 1e-6), (13, 1e-7), (17, 1e-8), (25, 1e-9)]
         s3_rtols, s3_cells, s3_ref_rtol = [1e-3, 1e-4, 1e-5, 1e-6, 1e-8], [25, 50, 100, 200, 400, 800, 1600, 3200], 1e-11
     t_out = np.linspace(0.0, T, n_out)
 
@@ -315,15 +368,17 @@ def run(outdir: Path, quick: bool = False) -> list[str]:
                      f"{r['work']} | {r['err']:.2e} |")
     lines += ["", "work: IDA steps (dae), Newton iterations (fd), shots = solve_ivp integrations (shooting).", "",
               "## Time ratio at equal error (FD or DAE time / shooting time; > 1: shooting faster)", "",
-              "| scene | clock | rel. error | FD/DAE s | shooting s | ratio |", "|---|---|---|---|---|---|"]
+              "| scene | clock | rel. error | FD/DAE s | shooting s | ratio | how |", "|---|---|---|---|---|---|---|"]
     for name, d in (("S1", s1), ("S3", s3)):
         for clock in ("wall_s", "cpu_s"):
             rat = equal_error_ratios([(r["err"], r[clock]) for r in d["dae"]],
                                      [(r["err"], r[clock]) for r in d["shooting"]])
             if not rat:
-                lines.append(f"| {name} | {clock[:-2]} | no overlap of the error ranges | | | |")
-            for err, ta, tb, q in rat:
-                lines.append(f"| {name} | {clock[:-2]} | {err:.1e} | {ta:.2f} | {tb:.2f} | {q:.2f} |")
+                lines.append(f"| {name} | {clock[:-2]} | too few points | | | | |")
+            for err, ta, tb, q, how in rat:
+                lines.append(f"| {name} | {clock[:-2]} | {err:.1e} | {ta:.2f} | {tb:.2f} | {q:.2f} | {how} |")
+    if not quick:
+        lines += snap_table()
     lines += ["", f"Total wall time {time.perf_counter() - t_start:.1f} s."]
     (out / "baseline.md").write_text("\n".join(lines) + "\n")
     return lines

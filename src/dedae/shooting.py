@@ -38,8 +38,10 @@ noise (internal numerical differentiation).
 
 Time (the paper's approach, after eq. 2.18): the dashpot log-stretches zeta = ln xi live on M nodes in X,
 interpolated by a cubic spline that is even at the pole (zero slope at X = 0); the dashpot ODEs
-(paper 2.12-2.13, material.dashpot_rates) are advanced by an explicit adaptive Runge-Kutta method
-(solve_ivp RK45) in t, and the shape is re-shot at every stage.
+(paper 2.12-2.13, material.dashpot_rates) are advanced by an explicit adaptive Dormand-Prince 5(4) method
+in t, and the shape is re-shot at every stage. A step whose stage has no equilibrium near the last one is
+rejected; when such steps shrink below h_min the run has met a fold (the snap-through), and the landed
+state is found at frozen xi by scanning the pole stretch towards larger V (``land``).
 """
 
 from __future__ import annotations
@@ -654,7 +656,7 @@ def land(shooter: Shooter, gas: FixedAir, lam: float, p: float, dlam_rel: float 
     la = prev.lam
     while la < lam_max:
         la = la * (1 + dlam_rel)
-        cur = pressure_at_stretch(shooter, la, prev.p + (prev.p - p) * 0.0)
+        cur = pressure_at_stretch(shooter, la, prev.p)
         gc = g_of(cur)
         if gp < 0 <= gc:
             w = gp / (gp - gc)
