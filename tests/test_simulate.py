@@ -208,3 +208,21 @@ def test_consistent_yp_keeps_the_algebraic_equations_satisfied_to_first_order():
     r = np.zeros(len(y))
     dae.residual(t, y, yp, r)
     assert np.max(np.abs(r[dae.layout.zeta1])) == 0.0 and np.max(np.abs(r[dae.layout.zeta2])) == 0.0
+
+
+def test_outputs_interpolated_right_after_an_event_return():
+    from pathlib import Path
+
+    from dedae import api
+    from dedae.config import load_config
+
+    # IDA reports a root it has just returned once more before it interpolates an output behind it: the
+    # ramp at Vc = 1000 (N = 40) meets hoop compression just past an output time
+    cfg = load_config(Path(__file__).parents[1] / "configs/fig12_ramp_K05_vc525.yaml", [
+        ("voltage.rate", 1), ("numerics.cells", 40), ("air.chamber_volume", 1000), ("time.t_end", 0.2),
+        ("events.critical", "stop")])
+    r = api.run(cfg)
+    assert r.status == "stopped: critical voltage reached", r.status
+    assert [e.kind for e in r.events][:1] == ["hoop_compression"]
+    assert np.all(np.diff(r.t) >= 0) and np.all(np.isfinite(r.scalars["V"]))
+    assert r.critical["kind"] == "steepest_growth" and 0.09 < r.critical["phi"] < 0.11

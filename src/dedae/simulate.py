@@ -452,6 +452,10 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                     rec.store(t_out, q, z1, z2, p, voltage(t))
                 else:  # inside the last step: IDA's own interpolating polynomial, no step taken
                     ri = solver.step(t_out, method="normal")
+                    for _ in range(3):  # a root just returned is reported once more before IDA interpolates
+                        if ri.status != 2 or abs(float(ri.t) - t_out) <= eps_t:
+                            break
+                        ri = solver.step(t_out, method="normal")
                     if ri.status < 0 or abs(float(ri.t) - t_out) > eps_t:
                         return rec.result(f"failed: IDA output at t = {t_out:.6g}: {ri.message}",
                                           critical=_critical_from_history(rec, voltage.rate))
