@@ -262,3 +262,15 @@ def test_cli_sweep_signal_keeps_finished_cases(tmp_path, sig):
     for p in (folder / "cases").glob("*.h5"):  # cases cut short: readable, honestly interrupted
         assert archive.info(str(p))["status"] in ("complete", "interrupted")
     assert not list(folder.glob(".*.tmp")) and not list((folder / "cases").glob(".*.tmp"))
+
+
+def test_cli_on_an_existing_scheduler(tmp_path, client, capsys):
+    import yaml
+    f = tmp_path / "e.yaml"
+    f.write_text(yaml.safe_dump({"base": BASE, "vary": {"air.chamber_volume": [300, 600]}, "folder": str(tmp_path / "e")}))
+    assert cli.main(["sweep", str(f), "--scheduler", client.scheduler.address, "--no-plots"]) == 0
+    out = capsys.readouterr().out
+    assert "2 cases, 2 computed now" in out
+    rows = sweep.read_table(str(tmp_path / "e" / "study.h5"))
+    assert [r["status"] for r in rows] == ["complete", "complete"]
+    assert len(client.scheduler_info()["workers"]) == 2  # the cluster outlives the study

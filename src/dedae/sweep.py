@@ -480,16 +480,16 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
     if not todo:
         out.wall_s = time.perf_counter() - t0
         return out
-    own_cluster = None
+    own_cluster = own_client = None
     if client is None:
         if scheduler:
-            client = Client(scheduler)
+            client = own_client = Client(scheduler)
         else:
             n = int(workers or os.cpu_count() or 1)
             # silence_logs CRITICAL: case errors are rows of the table; shutdown chatter after Ctrl-C is noise
             own_cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                        dashboard_address=None, silence_logs=50)
-            client = Client(own_cluster)
+            client = own_client = Client(own_cluster)
     prov = dict(provenance or {}, study=study.name, study_file=study.source)
     futures = {}
     try:
@@ -524,8 +524,9 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
         try:
             flush()
         finally:
+            if own_client is not None:  # a client and cluster we made; a given client is the caller's
+                own_client.close()
             if own_cluster is not None:
-                client.close()
                 own_cluster.close()
     out.wall_s = time.perf_counter() - t0
     return out
