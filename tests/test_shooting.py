@@ -88,32 +88,48 @@ def test_pv_curve_first_pressure_peak_phi0():
     assert np.all(np.diff(cur.V) > 0)
 
 
+def _dae_s1(cells, t_out, t_end, snap):
+    scene = Scene(name="S1", grid=Grid.graded(cells), chamber_volume=275.0, voltage=VoltageProgram("constant", phi=0.12),
+                  t_end=t_end, outputs=tuple(t_out), rtol=1e-7, atol=1e-9, snap=snap)
+    return run_transient(scene)
+
+
 def test_time_stepping_matches_the_dae_on_s1():
     """Scene S1 (fig. 9: phi = 0.12, Vc = 275, p0 = 1.9): the shooting with dashpots on nine nodes against the
     DAE on graded grids N = 25, 50. V(t) at t = 0.1, 0.2: the raw N = 50 DAE is off by its O(N^-2) error; its
-    Richardson extrapolation and the shooting agree far more closely than that. Both find the snap-through
-    (the shooting: steps past the fold have no equilibrium) at the same time."""
-    t_out = np.array([0.0, 0.1, 0.2, 0.33])
-    res = sh.run_transient(Material.paper(0.5), 1.9, 275.0, 0.12, t_out, M=9, rtol=1e-6, snap="stop")
-    assert res.status == "stopped: snap_through" and len(res.snaps) == 1
-    V, t_snap = {}, {}
+    Richardson extrapolation and the shooting agree far more closely than that."""
+    t_out = np.array([0.0, 0.1, 0.2])
+    res = sh.run_transient(Material.paper(0.5), 1.9, 275.0, 0.12, t_out, M=9, rtol=1e-6)
+    assert res.status == "complete" and not res.snaps
+    V = {}
     for n in (25, 50):
-        scene = Scene(name="S1", grid=Grid.graded(n), chamber_volume=275.0,
-                      voltage=VoltageProgram("constant", phi=0.12), t_end=0.33, outputs=tuple(t_out),
-                      rtol=1e-7, atol=1e-9, snap="stop")
-        r = run_transient(scene)
-        keep = np.isin(np.round(r.t, 12), np.round(t_out[:3], 12))
+        r = _dae_s1(n, t_out, 0.2, "stop")
+        keep = np.isin(np.round(r.t, 12), np.round(t_out, 12))
         V[n] = r.scalars["V"][keep][-3:]  # t = 0 is stored before and after the switch-on: take the latter
-        t_snap[n] = [e.t for e in r.events if e.kind == "snap_through"][0]
     rich = V[50] + (V[50] - V[25]) / 3.0
-    Vs = res.V[:3]
-    raw_err = np.abs(V[50] - Vs) / Vs
-    rich_err = np.abs(rich - Vs) / Vs
+    raw_err = np.abs(V[50] - res.V) / res.V
+    rich_err = np.abs(rich - res.V) / res.V
     assert np.all(raw_err < 2.4 / 50 ** 2)
     assert np.all(rich_err < 0.25 * raw_err), (raw_err, rich_err)
     assert np.all(rich_err < 2e-4)
-    assert np.all(np.diff(Vs) > 0)  # the balloon creeps: V grows as the dashpots relax
-    assert abs(res.snaps[0].t - t_snap[50]) < 1e-4, (res.snaps[0].t, t_snap)
+    assert np.all(np.diff(res.V) > 0)  # the balloon creeps: V grows as the dashpots relax
+
+
+@pytest.mark.slow
+def test_snap_through_matches_the_dae_on_s1():
+    """S1 through the snap-through: the shooting (steps past the fold have no equilibrium; landing by a scan of
+    the frozen p(lam) curve) and the DAE (indicator event, descent) jump at the same time to the same volume."""
+    res = sh.run_transient(Material.paper(0.5), 1.9, 275.0, 0.12, np.array([0.0, 0.33]), M=9, rtol=1e-6)
+    assert res.status == "complete" and len(res.snaps) == 1
+    snap = res.snaps[0]
+    t_snap, V_after = {}, {}
+    for n in (50, 100):
+        e = [e for e in _dae_s1(n, (0.0, 0.33), 0.33, "jump").events if e.kind == "snap_through"][0]
+        t_snap[n], V_after[n] = e.t, e.data["V_after"]
+    rich = V_after[100] + (V_after[100] - V_after[50]) / 3.0
+    assert abs(snap.t - t_snap[100]) < 1e-4, (snap.t, t_snap)
+    assert abs(snap.V_after - rich) / rich < 1e-4, (snap.V_after, V_after)
+    assert snap.V_after > snap.V_before and snap.p_after < snap.p_before
 
 
 def test_equal_error_ratio_interpolates_the_pareto_fronts():

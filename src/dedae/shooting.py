@@ -710,7 +710,7 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
         sh.field = DashpotField(nodes, *split(zeta))
         lam_g, p_g = predict(t)
         # few iterations: from the predictor Newton converges in one or two; a stage past a fold should fail fast
-        kw = dict(step_cap=0.02, dense=True, linear_finish=True, tol=tol_eq, max_iter=6, max_halvings=3)
+        kw = dict(step_cap=0.02, dense=True, linear_finish=True, tol=tol_eq, max_iter=5, max_halvings=2)
         try:
             return fixed_air(sh, gas, lam_g, p_g, **kw)
         except ShootingFailure as exc:
