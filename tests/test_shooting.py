@@ -46,7 +46,7 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_static_equilibrium_agrees_with_fd_at_second_order(case):
     mat, phi, p, with_field = CASES[case]
-    vols, poles = {}, {}
+    vols, poles, shapes = {}, {}, {}
     for n in (25, 50, 100):
         grid = Grid.graded(n)
         mem = Membrane(grid, mat)
@@ -57,7 +57,7 @@ def test_static_equilibrium_agrees_with_fd_at_second_order(case):
         q, _ = inflate(mem, p, 0.0, z1, z2)
         if phi:
             q = Frozen(mem, Pressure(p), phi, z1, z2).newton(q)
-        vols[n], poles[n] = mem.volume(q), mem.pole_stretch(q)
+        vols[n], poles[n], shapes[n] = mem.volume(q), mem.pole_stretch(q), (grid.nodes, *grid.split(q))
     field = None
     if with_field:
         nodes = np.linspace(0.0, 1.0, 41)  # the spline's own error (~1e-10) is far below the FD error
@@ -75,6 +75,13 @@ def test_static_equilibrium_agrees_with_fd_at_second_order(case):
     rich = vols[100] + (vols[100] - vols[50]) / 3.0
     assert abs(rich - eq.V) / eq.V < 2e-6, (rich, eq.V)
     assert abs(poles[100] - eq.lam) < abs(poles[50] - eq.lam) < abs(poles[25] - eq.lam)
+    # the meridian itself: FD node positions against the shot's dense output, also second order
+    dev = {}
+    for n, (X, x, z) in shapes.items():
+        f = shooter.profile(eq.lam, eq.p, X)
+        assert abs(f["x"][-1] - 1.0) < 1e-8 and f["z"][-1] == 0.0  # the clamp
+        dev[n] = max(np.max(np.abs(x - f["x"])), np.max(np.abs(z - f["z"])))
+    assert 3.5 < dev[25] / dev[50] < 4.5 and 3.5 < dev[50] / dev[100] < 4.5, dev
 
 
 def test_pv_curve_first_pressure_peak_phi0():
