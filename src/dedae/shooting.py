@@ -5,8 +5,10 @@ An independent cross-check of the finite-difference membrane (membrane.py); only
 is shared.
 
 State along X, per trajectory: (x, z, theta, T, V) with the meridional force T = X sigma1 / l1
-(= sigma1 h x, the paper's 2.5 bracket; l1 sigma1 ... per reference length). The force balance in the
-conservative form of SPEC.md section 1 (equivalent to the paper's 2.5, 2.6):
+(= sigma1 h x with h = 1 / (l1 l2): the force per radian of the parallel circle, the bracket of the paper's
+2.5, 2.6 without cos/sin theta). z decreases from the pole, theta is the tangent's angle below the horizontal.
+The force balance in the conservative form of SPEC.md section 1 (the paper's 2.5, 2.6 combined; also the
+Euler-Lagrange equations of the potential G, whose z equation integrates to T sin(theta) = p x^2 / 2):
 
     x' = l1 cos(theta),  z' = -l1 sin(theta)                                     (paper 2.1, 2.2)
     T' = sigma2 cos(theta) / l2                                                  (SPEC 1, from 2.5, 2.6)
