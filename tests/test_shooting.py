@@ -80,6 +80,9 @@ def test_static_equilibrium_agrees_with_fd_at_second_order(case):
     for n, (X, x, z) in shapes.items():
         f = shooter.profile(eq.lam, eq.p, X)
         assert abs(f["x"][-1] - 1.0) < 1e-8 and f["z"][-1] == 0.0  # the clamp
+        # the vertical force balance integrates to T sin(theta) = p x^2 / 2 (T = X sigma1 / l1)
+        first = X * f["sigma1"] / f["l1"] * np.sin(f["theta"]) - 0.5 * eq.p * f["x"] ** 2
+        assert np.max(np.abs(first)) < 1e-6 * eq.p
         dev[n] = max(np.max(np.abs(x - f["x"])), np.max(np.abs(z - f["z"])))
     assert 3.5 < dev[25] / dev[50] < 4.5 and 3.5 < dev[50] / dev[100] < 4.5, dev
 
