@@ -46,7 +46,7 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_static_equilibrium_agrees_with_fd_at_second_order(case):
     mat, phi, p, with_field = CASES[case]
-    vols, poles = {}, {}
+    vols, poles, shapes = {}, {}, {}
     for n in (25, 50, 100):
         grid = Grid.graded(n)
         mem = Membrane(grid, mat)
@@ -57,7 +57,7 @@ def test_static_equilibrium_agrees_with_fd_at_second_order(case):
         q, _ = inflate(mem, p, 0.0, z1, z2)
         if phi:
             q = Frozen(mem, Pressure(p), phi, z1, z2).newton(q)
-        vols[n], poles[n] = mem.volume(q), mem.pole_stretch(q)
+        vols[n], poles[n], shapes[n] = mem.volume(q), mem.pole_stretch(q), (grid.nodes, *grid.split(q))
     field = None
     if with_field:
         nodes = np.linspace(0.0, 1.0, 41)  # the spline's own error (~1e-10) is far below the FD error
@@ -75,6 +75,16 @@ def test_static_equilibrium_agrees_with_fd_at_second_order(case):
     rich = vols[100] + (vols[100] - vols[50]) / 3.0
     assert abs(rich - eq.V) / eq.V < 2e-6, (rich, eq.V)
     assert abs(poles[100] - eq.lam) < abs(poles[50] - eq.lam) < abs(poles[25] - eq.lam)
+    # the meridian itself: FD node positions against the shot's dense output, also second order
+    dev = {}
+    for n, (X, x, z) in shapes.items():
+        f = shooter.profile(eq.lam, eq.p, X)
+        assert abs(f["x"][-1] - 1.0) < 1e-8 and f["z"][-1] == 0.0  # the clamp
+        # the vertical force balance integrates to T sin(theta) = p x^2 / 2 (T = X sigma1 / l1)
+        first = X * f["sigma1"] / f["l1"] * np.sin(f["theta"]) - 0.5 * eq.p * f["x"] ** 2
+        assert np.max(np.abs(first)) < 1e-6 * eq.p
+        dev[n] = max(np.max(np.abs(x - f["x"])), np.max(np.abs(z - f["z"])))
+    assert 3.5 < dev[25] / dev[50] < 4.5 and 3.5 < dev[50] / dev[100] < 4.5, dev
 
 
 def test_pv_curve_first_pressure_peak_phi0():
@@ -88,32 +98,48 @@ def test_pv_curve_first_pressure_peak_phi0():
     assert np.all(np.diff(cur.V) > 0)
 
 
+def _dae_s1(cells, t_out, t_end, snap):
+    scene = Scene(name="S1", grid=Grid.graded(cells), chamber_volume=275.0, voltage=VoltageProgram("constant", phi=0.12),
+                  t_end=t_end, outputs=tuple(t_out), rtol=1e-7, atol=1e-9, snap=snap)
+    return run_transient(scene)
+
+
 def test_time_stepping_matches_the_dae_on_s1():
     """Scene S1 (fig. 9: phi = 0.12, Vc = 275, p0 = 1.9): the shooting with dashpots on nine nodes against the
     DAE on graded grids N = 25, 50. V(t) at t = 0.1, 0.2: the raw N = 50 DAE is off by its O(N^-2) error; its
-    Richardson extrapolation and the shooting agree far more closely than that. Both find the snap-through
-    (the shooting: steps past the fold have no equilibrium) at the same time."""
-    t_out = np.array([0.0, 0.1, 0.2, 0.33])
-    res = sh.run_transient(Material.paper(0.5), 1.9, 275.0, 0.12, t_out, M=9, rtol=1e-6, snap="stop")
-    assert res.status == "stopped: snap_through" and len(res.snaps) == 1
-    V, t_snap = {}, {}
+    Richardson extrapolation and the shooting agree far more closely than that."""
+    t_out = np.array([0.0, 0.1, 0.2])
+    res = sh.run_transient(Material.paper(0.5), 1.9, 275.0, 0.12, t_out, M=9, rtol=1e-6)
+    assert res.status == "complete" and not res.snaps
+    V = {}
     for n in (25, 50):
-        scene = Scene(name="S1", grid=Grid.graded(n), chamber_volume=275.0,
-                      voltage=VoltageProgram("constant", phi=0.12), t_end=0.33, outputs=tuple(t_out),
-                      rtol=1e-7, atol=1e-9, snap="stop")
-        r = run_transient(scene)
-        keep = np.isin(np.round(r.t, 12), np.round(t_out[:3], 12))
+        r = _dae_s1(n, t_out, 0.2, "stop")
+        keep = np.isin(np.round(r.t, 12), np.round(t_out, 12))
         V[n] = r.scalars["V"][keep][-3:]  # t = 0 is stored before and after the switch-on: take the latter
-        t_snap[n] = [e.t for e in r.events if e.kind == "snap_through"][0]
     rich = V[50] + (V[50] - V[25]) / 3.0
-    Vs = res.V[:3]
-    raw_err = np.abs(V[50] - Vs) / Vs
-    rich_err = np.abs(rich - Vs) / Vs
+    raw_err = np.abs(V[50] - res.V) / res.V
+    rich_err = np.abs(rich - res.V) / res.V
     assert np.all(raw_err < 2.4 / 50 ** 2)
     assert np.all(rich_err < 0.25 * raw_err), (raw_err, rich_err)
     assert np.all(rich_err < 2e-4)
-    assert np.all(np.diff(Vs) > 0)  # the balloon creeps: V grows as the dashpots relax
-    assert abs(res.snaps[0].t - t_snap[50]) < 1e-4, (res.snaps[0].t, t_snap)
+    assert np.all(np.diff(res.V) > 0)  # the balloon creeps: V grows as the dashpots relax
+
+
+@pytest.mark.slow
+def test_snap_through_matches_the_dae_on_s1():
+    """S1 through the snap-through: the shooting (steps past the fold have no equilibrium; landing by a scan of
+    the frozen p(lam) curve) and the DAE (indicator event, descent) jump at the same time to the same volume."""
+    res = sh.run_transient(Material.paper(0.5), 1.9, 275.0, 0.12, np.array([0.0, 0.33]), M=9, rtol=1e-6)
+    assert res.status == "complete" and len(res.snaps) == 1
+    snap = res.snaps[0]
+    t_snap, V_after = {}, {}
+    for n in (50, 100):
+        e = [e for e in _dae_s1(n, (0.0, 0.33), 0.33, "jump").events if e.kind == "snap_through"][0]
+        t_snap[n], V_after[n] = e.t, e.data["V_after"]
+    rich = V_after[100] + (V_after[100] - V_after[50]) / 3.0
+    assert abs(snap.t - t_snap[100]) < 1e-4, (snap.t, t_snap)
+    assert abs(snap.V_after - rich) / rich < 1e-4, (snap.V_after, V_after)
+    assert snap.V_after > snap.V_before and snap.p_after < snap.p_before
 
 
 def test_equal_error_ratio_interpolates_the_pareto_fronts():
