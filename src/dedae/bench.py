@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dedae.api import accuracy_settings, scene_from
+from dedae import api as _api
+from dedae.api import scene_from
 from dedae.config import load_config
 from dedae.equilibrium import Frozen, NoConvergence
 from dedae.loading import Pressure
@@ -463,8 +464,8 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
             tight = [r for r in sel if r["rtol"] == min(x["rtol"] for x in sel) and np.isfinite(r["err_V"])]
             consts = [r["err_V"] * r["cells"] ** 2 for r in tight if r["cells"] >= 50]
             if consts:
-                L += ["", f"Space error constant err_V N^2 at the tightest rtol (N >= 50): "
-                      + ", ".join(f"{c:.2f}" for c in consts) + f" (model C_SPACE = {__import__('dedae.api').api.C_SPACE})"]
+                L += ["", "Space error constant err_V N^2 at the tightest rtol (N >= 50): "
+                      + ", ".join(f"{c:.2f}" for c in consts) + f" (model C_SPACE = {_api.C_SPACE})"]
             best = [r for r in sel if np.isfinite(r["err_V"]) and r["err_V"] <= 1e-4]
             if best:
                 b = min(best, key=lambda r: r["wall_s"])
