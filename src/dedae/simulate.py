@@ -340,9 +340,11 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                                           critical=_critical_from_history(rec, voltage.rate))
                     yi = np.array(ri.y, dtype=float)
                     qi, a1, a2 = (np.array(a) for a in dae.split(yi))
-                    # the interpolant meets the algebraic equations to the integration tolerance; p from the
-                    # gas law at its volume keeps a stored state on the gas line exactly (a Newton projection
-                    # of the shape as well cost ~15% of an S1 run for no gain within rtol)
+                    # index 1: the shape and p are functions of the dashpot states; re-solve them at the
+                    # interpolated xi, so that a stored state is an equilibrium on the gas line. The smooth xi
+                    # interpolate far better than the shape: S1 at rtol 1e-3 has err_V 6e-5 (N = 200) with
+                    # this projection and 8e-4 with the interpolated shape
+                    qi = _newton_step(Frozen(mem, gas, voltage(t_out), a1, a2), qi)
                     rec.store(t_out, qi, a1, a2, float(gas.pressure(mem.volume(qi))), voltage(t_out))
                 k_out += 1
             if r.status != 2:
@@ -403,6 +405,24 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
         rec.njev += rec.seg_njev
         rec.seg_nfev = rec.seg_njev = 0
     return rec.result("complete", critical=_critical_from_history(rec, voltage.rate) if voltage.kind != "constant" else None)
+
+
+def _newton_step(prob: Frozen, q):
+    """One Newton step on the force balance with the gas law (bordered matrix) from a state within the
+    integration tolerance of it: the error squares (rtol^2), at a third of a converged Newton's cost.
+    Returns q unchanged if the step fails or leaves the admissible set."""
+    import scipy.sparse.linalg as spla
+
+    try:
+        g, K, u, gamma, _, _, _ = prob.terms(q)
+        step = spla.spsolve(prob.bordered(K, u, gamma), np.concatenate([-g, [0.0]]))[: len(q)]
+    except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+        return q
+    trial = q + step
+    kin = prob.membrane.kinematics(trial)
+    if not (np.all(np.isfinite(trial)) and np.all(kin.l1 > 0) and np.all(kin.l2 > 0)):
+        return q
+    return trial
 
 
 def _make_ida(scene: Scene, dae: BalloonDAE, eventsfn, jacfn):
