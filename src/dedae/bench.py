@@ -382,7 +382,7 @@ def accuracy_check(name, ref, asks, log=print) -> list[dict]:
 
 # ============================================================================ main
 def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2", "S3"), refresh: bool = False,
-         log=None, ladder=None, rtols=None, scale_ns=None) -> str:
+         log=None, ladder=None, rtols=None, scale_ns=None, baseline: bool = True) -> str:
     """Run the bench (``quick``: coarse ladder, references on 50/100/200, < 2 minutes on an idle machine).
     ``ladder``, ``rtols``, ``scale_ns`` replace the full run's lists (a partial study)."""
     out = Path(outdir)
@@ -412,6 +412,12 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     for s in ("S1", "S2"):
         if s in scenes and asks:
             acc_rows += accuracy_check(s, refs[s], asks, log)
+    base_lines = []
+    if baseline and ("S1" in scenes or "S3" in scenes):
+        from dedae import bench_baseline  # the paper's shooting method beside the DAE, in this process
+
+        log("baseline: shooting against the DAE on S1 and S3")
+        base_lines = bench_baseline.run(out, quick=quick)
     total = time.perf_counter() - t_start
 
     fields = ["scene", "cells", "rtol", "solver", "wall_s", "steps", "nfev", "njev", "nevents", "err_V", "err_pole",
@@ -421,6 +427,8 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         wr.writeheader()
         wr.writerows(rows)
     text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick)
+    if base_lines:
+        text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
     (out / "summary.md").write_text(text)
     _plots(out, rows, scenes)
     return text
