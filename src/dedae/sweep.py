@@ -493,7 +493,8 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
     prov = dict(provenance or {}, study=study.name, study_file=study.source)
     futures = {}
     try:
-        for c in todo:
+        # the quasi-static limits first: they are the slowest cases, and a long case last idles the others
+        for c in sorted(todo, key=lambda c: c.role == "run"):
             # cases are pure functions of their config; dask must not dedupe or cache them by argument
             fut = client.submit(run_case, c.config, os.path.abspath(c.archive), {**prov, "case": c.key},
                                 key=f"dedae-case-{c.key}-{time.time_ns()}", pure=False, retries=0)
