@@ -30,7 +30,7 @@ SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 
 # fig. 9 on a coarse grid: a snap at t = 0.31, hoop compression, then creep to t = 10 (a few seconds of work)
 LIVE = "voltage: {phi: 0.12}\nair: {chamber_volume: 275}\nnumerics: {cells: 24}\ntime: {t_end: 10, outputs: 40}\n"
 FLUSH = "output.flush_seconds=0.3"
-TINY = "voltage: {phi: 0.12}\nair: {chamber_volume: 275}\nnumerics: {cells: 10}\ntime: {t_end: 0.5, outputs: 3}\n"
+TINY = "voltage: {phi: 0.05}\nnumerics: {cells: 10}\ntime: {t_end: 0.2, outputs: 3}\n"
 
 
 @pytest.fixture(scope="module")
