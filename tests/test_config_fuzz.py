@@ -121,6 +121,8 @@ def mutations(draw):
 def _named(err_key: str, allowed_keys: set) -> bool:
     if err_key[:1] in "'\"":  # an odd key is shown quoted (repr)
         err_key = ast.literal_eval(err_key)
+    if err_key in allowed_keys:  # e.g. a key that is itself '['
+        return True
     base = err_key.split("[", 1)[0]
     return any(base == k or base.startswith(k + ".") or err_key.startswith(k + "[") for k in allowed_keys)
 

@@ -281,7 +281,7 @@ def inflate(membrane: Membrane, p0: float, phi: float = 0.0, zeta1=None, zeta2=N
     q = membrane.grid.cap(0.66 * (p_start / 3.0) ** (1.0 / 3.0))
     pressures = np.geomspace(p_start, p0, steps)
     jumped = False
-    V_prev = None
+    V_prev = p_prev = None
     for p in pressures:
         prob = Frozen(membrane, Pressure(float(p)), phi, zeta1, zeta2)
         q_prev = q
