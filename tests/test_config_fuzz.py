@@ -123,8 +123,8 @@ def _named(err_key: str, allowed_keys: set) -> bool:
         err_key = ast.literal_eval(err_key)
     if err_key in allowed_keys:  # e.g. a key that is itself '['
         return True
-    base = err_key.split("[", 1)[0]
-    return any(base == k or base.startswith(k + ".") or err_key.startswith(k + "[") for k in allowed_keys)
+    base = re.sub(r"\[\d+\].*$", "", err_key)  # voltage.table[2] and material.branches[0].share name their list
+    return any(base == k or base.startswith(k + ".") for k in allowed_keys)
 
 
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])

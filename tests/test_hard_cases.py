@@ -498,3 +498,20 @@ def test_critical_voltage_of_a_table_program_is_a_table_voltage(tmp_path):
     c = res.critical
     assert c["kind"] == "steepest_growth" and 0.1 < c["phi"] <= 0.15 and c["t"] <= 1.0
     assert c["dV_dphi"] > 0
+
+
+def test_a_failed_landing_still_marks_where_stability_was_lost(tmp_path, monkeypatch):
+    """A ramp whose snap finds no landing: the critical voltage is that fold (as for a runaway)."""
+    from dedae.equilibrium import NoConvergence
+
+    def stuck(problem, q, V_max=1e3, max_iter=10000):
+        raise NoConvergence("descent: too many iterations")
+
+    monkeypatch.setattr(simulate, "land", stuck)
+    res, _ = run_archived(tmp_path, "ramp", {"voltage": {"program": "ramp", "rate": 1.0}, "numerics": {"cells": 10},
+                                             "time": {"t_end": 0.2, "outputs": 3}})
+    assert res.status.startswith("failed: no landing found")
+    ev = res.events[-1]
+    assert ev.kind == "landing_failed"
+    assert res.critical["kind"] == "snap_through" and res.critical["phi"] == pytest.approx(ev.phi)
+    assert res.critical["landing"].startswith("not found")

@@ -223,13 +223,15 @@ def _critical_from_history(rec: Recorder, rate: float):
 
     snaps = [e for e in rec.events if e.kind == "snap_through" and e.t > 0]
     snap = None
-    lost = [e for e in rec.events if e.kind in ("snap_through", "runaway") and e.t > 0]
+    lost = [e for e in rec.events if e.kind in ("snap_through", "runaway", "landing_failed") and e.t > 0]
     if lost:  # a fold with no stable landing (runaway) is still where stability was lost
         e = lost[0]
         snap = {"kind": "snap_through", "t": e.t, "phi": e.phi,
                 "V": e.data.get("V_before", float(rec.step_V[-1]) if rec.step_V else float("nan"))}
         if e.kind == "runaway":
             snap["landing"] = "none (runaway)"
+        elif e.kind == "landing_failed":
+            snap["landing"] = "not found (descent did not converge)"
     t = np.array(rec.step_t)
     V = np.array(rec.step_V)
     L = np.array(rec.step_pole)
