@@ -214,6 +214,7 @@ def test_k0_transient_creeps_to_the_gas_and_says_there_is_no_long_time_equilibri
     assert 0 < V_zero - V[-1] < 0.01 * V_zero
 
 
+@pytest.mark.hard
 def test_k0_under_pressure_control_ends_at_an_honest_stop(tmp_path):
     """k = 0 at a held pressure: nothing resists the creep; the balloon snaps and ends at the Gent lock."""
     res, _ = run_archived(tmp_path, "k0p", {"material": {"k": 0.0}, "air": {"p0": 1.2, "control": "pressure"},

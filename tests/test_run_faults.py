@@ -26,6 +26,8 @@ from dedae import api, archive, cli
 from dedae.archive import ArchiveError
 from dedae.config import load_config
 
+from _io_synthetic import make_result
+
 SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
 # fig. 9 on a coarse grid: a snap at t = 0.31, hoop compression, then creep to t = 10 (a few seconds of work)
 LIVE = "voltage: {phi: 0.12}\nair: {chamber_volume: 275}\nnumerics: {cells: 24}\ntime: {t_end: 10, outputs: 40}\n"
@@ -174,9 +176,8 @@ def test_disk_full_on_the_final_write_keeps_the_old_archive(tmp_path, monkeypatc
     """ENOSPC while the archive is written: one error line, exit 1, the archive already there (an earlier run)
     is untouched and no temporary file is left."""
     out = tmp_path / "tiny.h5"
-    assert _run_in_process(tmp_path, ["-o", str(out)]) == 0
+    archive.write(make_result(), out, "a: 1\n")  # an earlier run's archive
     before = out.read_bytes()
-    capsys.readouterr()
     real = archive._write_into
 
     def full(f, *a, **k):
