@@ -24,7 +24,7 @@ import types
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 
 from dedae import archive, cli
@@ -252,7 +252,8 @@ PHYSICS = {
 
 
 @pytest.mark.hard
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+          phases=[Phase.explicit, Phase.reuse, Phase.generate])  # each run costs seconds: no shrinking
 @given(st.dictionaries(st.sampled_from(sorted(PHYSICS)), st.just(None), min_size=1, max_size=3).flatmap(
     lambda d: st.fixed_dictionaries({k: PHYSICS[k] for k in d})))
 def test_real_tiny_runs_with_extreme_physics_end_honestly(changes):

@@ -79,6 +79,12 @@ def _assert_prefix_of(ref, path):
     return n
 
 
+def _assert_complete(ref, path):
+    back = archive.load(path)
+    assert back.status == "complete" and len(back.t) == len(ref.t)
+    np.testing.assert_allclose(back.scalars["V"], ref.scalars["V"], rtol=1e-9, atol=1e-12)
+
+
 def _signal_at_random_moment(tmp_path, ref, sig, rng):
     (tmp_path / "live.yaml").write_text(LIVE)
     out = tmp_path / "live.h5"
@@ -95,8 +101,11 @@ def _signal_at_random_moment(tmp_path, ref, sig, rng):
             proc.wait()
     err = err.decode()
     assert "Traceback" not in err
-    if proc.returncode == 0:  # the run finished before the signal arrived: a complete archive
-        assert archive.info(out)["status"] == "complete"
+    if archive.info(out)["status"] == "complete":
+        # the run had finished before the signal arrived: exit 0, or killed by the signal itself once the
+        # handlers were restored (after the final write); either way nothing is lost
+        assert proc.returncode in (0, -sig), (proc.returncode, err)
+        _assert_complete(ref, out)
         return "finished first"
     if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL
