@@ -26,11 +26,13 @@ from dedae import api, archive, cli
 from dedae.archive import ArchiveError
 from dedae.config import load_config
 
+from _io_synthetic import make_result
+
 SRC = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "src")
 # fig. 9 on a coarse grid: a snap at t = 0.31, hoop compression, then creep to t = 10 (a few seconds of work)
 LIVE = "voltage: {phi: 0.12}\nair: {chamber_volume: 275}\nnumerics: {cells: 24}\ntime: {t_end: 10, outputs: 40}\n"
 FLUSH = "output.flush_seconds=0.3"
-TINY = "voltage: {phi: 0.12}\nair: {chamber_volume: 275}\nnumerics: {cells: 10}\ntime: {t_end: 0.5, outputs: 3}\n"
+TINY = "voltage: {phi: 0.05}\nnumerics: {cells: 10}\ntime: {t_end: 0.2, outputs: 3}\n"
 
 
 @pytest.fixture(scope="module")
@@ -77,6 +79,12 @@ def _assert_prefix_of(ref, path):
     return n
 
 
+def _assert_complete(ref, path):
+    back = archive.load(path)
+    assert back.status == "complete" and len(back.t) == len(ref.t)
+    np.testing.assert_allclose(back.scalars["V"], ref.scalars["V"], rtol=1e-9, atol=1e-12)
+
+
 def _signal_at_random_moment(tmp_path, ref, sig, rng):
     (tmp_path / "live.yaml").write_text(LIVE)
     out = tmp_path / "live.h5"
@@ -93,8 +101,11 @@ def _signal_at_random_moment(tmp_path, ref, sig, rng):
             proc.wait()
     err = err.decode()
     assert "Traceback" not in err
-    if proc.returncode == 0:  # the run finished before the signal arrived: a complete archive
-        assert archive.info(out)["status"] == "complete"
+    if archive.info(out)["status"] == "complete":
+        # the run had finished before the signal arrived: exit 0, or killed by the signal itself once the
+        # handlers were restored (after the final write); either way nothing is lost
+        assert proc.returncode in (0, -sig), (proc.returncode, err)
+        _assert_complete(ref, out)
         return "finished first"
     if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL
@@ -174,9 +185,8 @@ def test_disk_full_on_the_final_write_keeps_the_old_archive(tmp_path, monkeypatc
     """ENOSPC while the archive is written: one error line, exit 1, the archive already there (an earlier run)
     is untouched and no temporary file is left."""
     out = tmp_path / "tiny.h5"
-    assert _run_in_process(tmp_path, ["-o", str(out)]) == 0
+    archive.write(make_result(), out, "a: 1\n")  # an earlier run's archive
     before = out.read_bytes()
-    capsys.readouterr()
     real = archive._write_into
 
     def full(f, *a, **k):
