@@ -267,5 +267,19 @@ def test_real_tiny_runs_with_extreme_physics_end_honestly(changes):
         argv = ["run", f, "-o", out, "--quiet"]
         for k, v in changes.items():
             argv += ["--set", f"{k}={v!r}" if isinstance(v, float) else f"{k}={v}"]
-        code, _, err = _run_cli(argv)
+        import signal
+
+        def too_long(signum, frame):
+            raise TimeoutError(f"a 10-cell run took more than {LIMIT_S} s: {changes}")
+
+        old = signal.signal(signal.SIGALRM, too_long)
+        signal.alarm(LIMIT_S)
+        try:
+            code, _, err = _run_cli(argv)
+        finally:
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, old)
         _check_exit(code, err, out, set(changes))
+
+
+LIMIT_S = 120  # a run this small that takes longer is a finding (a probe of 40 took at most 20 s each)
