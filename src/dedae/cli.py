@@ -240,7 +240,7 @@ def cmd_equilibria(args) -> int:
     k = DEFAULTS["material"]["k"] if args.k is None else args.k
     jlim = DEFAULTS["material"]["jlim"] if args.jlim is None else args.jlim
     cells = DEFAULTS["numerics"]["cells"] if args.cells is None else args.cells
-    _check_num("--phi", args.phi, 0, allowed="a number >= 0")
+    _check_num("--phi", args.phi, 0, 10, allowed="a number in [0, 10]")
     _check_num("--p", args.p, 0, lo_open=True, allowed="a number > 0")
     _check_num("--k", k, 0, 1, allowed="a number in [0, 1]")
     _check_num("--jlim", jlim, 3, lo_open=True, allowed="a number > 3")

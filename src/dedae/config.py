@@ -62,6 +62,10 @@ DEFAULTS: dict[str, Any] = {
 }
 
 DEFAULT_NAME = "run"
+#: phi^2 is the Maxwell stress in units of mu: past phi ~ 1 no membrane holds (pull-in of a flat sheet is ~0.7),
+#: and a switch-on to a huge phi would crawl there in small continuation steps
+PHI_MAX = 10.0
+PHI_ALLOWED = f"a number in [0, {PHI_MAX:g}] (phi^2 is the Maxwell stress over mu; a flat sheet pulls in near 0.7)"
 MAX_CELLS = 20000
 
 
@@ -398,7 +402,7 @@ def _branches(key, v, data=None):
 
 
 def _table(key, v, data=None):
-    allowed = "a list of [t, phi] pairs with strictly increasing t >= 0 and phi >= 0"
+    allowed = f"a list of [t, phi] pairs with strictly increasing t >= 0 and 0 <= phi <= {PHI_MAX:g}"
     if v is None:
         return None
     if not isinstance(v, list) or not v:
@@ -410,7 +414,7 @@ def _table(key, v, data=None):
             raise ConfigError(rkey, f"{_show(row) if not isinstance(row, list) else 'a list of ' + str(len(row))}"
                               " is not a [t, phi] pair", allowed)
         t = _number(rkey, row[0], allowed, lo=0)
-        phi = _number(rkey, row[1], allowed, lo=0)
+        phi = _number(rkey, row[1], allowed, lo=0, hi=PHI_MAX)
         if out and t <= out[-1][0]:
             raise ConfigError(rkey, f"time {t!r} does not increase (previous {out[-1][0]!r})", allowed)
         out.append([t, phi])
@@ -451,10 +455,10 @@ CHECKS: dict[str, Callable] = {
     "air.pressure": _pos("a number > 0 (null: air.p0)", nullable=True),
     "air.adiabatic_exponent": num(1, allowed="a number >= 1 (1: isothermal)"),
     "voltage.program": choice("constant", "ramp", "table"),
-    "voltage.phi": num(0, allowed="a number >= 0"),
+    "voltage.phi": num(0, PHI_MAX, allowed=PHI_ALLOWED),
     "voltage.rate": _pos(),
     "voltage.table": _table,
-    "voltage.phi_end": num(0, allowed="a number >= 0", nullable=True),
+    "voltage.phi_end": num(0, PHI_MAX, allowed=PHI_ALLOWED, nullable=True),
     "curve.limit": choice("short", "long"),
     "curve.p_max": _pos(),
     "curve.V_max": _pos(),
