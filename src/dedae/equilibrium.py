@@ -418,7 +418,7 @@ def inflate(membrane: Membrane, p0: float, phi: float = 0.0, zeta1=None, zeta2=N
     for p in pressures:
         prob = Frozen(membrane, Pressure(float(p)), phi, zeta1, zeta2)
         q_prev = q
-        q, _ = prob.descend(q, V_max=V_max)
+        q, _ = prob.descend(q, V_max=V_max, max_iter=10000)  # a snap here is a long descent, as a landing
         V = membrane.volume(q)
         if V_prev is not None and V > 3.0 * V_prev + 1.0:
             jumped = True

@@ -130,9 +130,12 @@ class InflationFailed(RuntimeError):
     """The instantaneous inflation to p0 found no stable state (runaway past runaway_V or the Gent lock)."""
 
 
-def _inflation_snap(mem: Membrane, p_lo, q_lo, p_hi, V_max) -> Event:
+def _inflation_snap(mem: Membrane, p_lo, q_lo, p_hi, V_max, q_beyond=None) -> Event:
     """The snap of the pumped inflation over the first pressure peak: bisect the peak pressure between the
-    last state on the first branch (p_lo) and the first beyond the jump (p_hi), then land at the peak."""
+    last state on the first branch (p_lo) and the first beyond the jump (p_hi), then land at the peak.
+    Right at the peak the descent's valley is flat and long (N = 100: V 1.2 -> 237); if it runs out of
+    iterations, the landing is the minimum at the peak pressure next to the inflation's own state beyond the
+    jump (``q_beyond``), on the same stiffened branch."""
     V_lo = mem.volume(q_lo)
     for _ in range(40):
         if p_hi - p_lo <= 1e-7 * p_hi:
@@ -148,7 +151,13 @@ def _inflation_snap(mem: Membrane, p_lo, q_lo, p_hi, V_max) -> Event:
         else:
             p_lo, q_lo, V_lo = pm, qm, mem.volume(qm)
     prob = Frozen(mem, Pressure(p_hi))
-    st_b, st_a = prob.state(q_lo), prob.state(land(prob, q_lo, V_max=V_max))
+    try:
+        q_land = land(prob, q_lo, V_max=V_max)
+    except NoConvergence:
+        if q_beyond is None:
+            raise
+        q_land, _ = prob.descend(q_beyond, V_max=V_max, max_iter=10000)
+    st_b, st_a = prob.state(q_lo), prob.state(q_land)
     return Event("snap_through", 0.0, 0.0, {
         "stage": "inflation", "V_before": st_b["V"], "V_after": st_a["V"], "p_before": p_hi, "p_after": p_hi,
         "pole_stretch_before": st_b["pole_stretch"], "pole_stretch_after": st_a["pole_stretch"],
@@ -163,7 +172,7 @@ def _inflate(scene: Scene, mem: Membrane):
     snaps = []
 
     def on_jump(p_lo, q_lo, p_hi, q_hi):
-        snaps.append(_inflation_snap(mem, p_lo, q_lo, p_hi, scene.runaway_V))
+        snaps.append(_inflation_snap(mem, p_lo, q_lo, p_hi, scene.runaway_V, q_hi))
 
     try:
         q0, _ = inflate(mem, scene.p0, 0.0, z1, z2, V_max=scene.runaway_V, on_jump=on_jump)
