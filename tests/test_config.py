@@ -258,3 +258,20 @@ def test_accuracy_maps_monotonically():
     for a, b in zip(picks[:-1], picks[1:]):
         assert b.cells >= a.cells and b.rtol <= a.rtol and b.atol <= a.atol
     assert picks[-1].cells > picks[0].cells and picks[-1].rtol < picks[0].rtol
+
+
+def test_accuracy_is_resolved_into_the_config_so_its_yaml_reruns_the_same_numerics():
+    from dedae.accuracy import accuracy_settings
+
+    cfg = load_config({"numerics": {"accuracy": 1e-4}})
+    auto = accuracy_settings(1e-4)
+    assert (cfg.get("numerics.cells"), cfg.get("numerics.rtol"), cfg.get("numerics.atol")) == \
+        (auto.cells, auto.rtol, auto.atol)
+    again = load_config(parse_yaml(cfg.yaml))  # an archive's config: every key explicit now
+    assert again.data["numerics"] == cfg.data["numerics"]
+    looser = load_config(cfg, ["numerics.accuracy=1e-3"])  # picked values follow a new accuracy
+    assert looser.get("numerics.cells") == accuracy_settings(1e-3).cells
+    back = load_config(cfg, ["numerics.accuracy=null"])  # and fall back to the defaults without one
+    assert back.get("numerics.cells") == DEFAULTS["numerics"]["cells"]
+    kept = load_config({"numerics": {"accuracy": 1e-4, "rtol": 1e-8}})
+    assert kept.get("numerics.rtol") == 1e-8 and kept.get("numerics.cells") == auto.cells

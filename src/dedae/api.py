@@ -6,10 +6,9 @@ for; ``equilibria(...)`` lists every equilibrium at a pressure and voltage.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from dedae.accuracy import accuracy_settings
 from dedae.grid import Grid
 from dedae.loading import VoltageProgram
 from dedae.material import Branch, Material
@@ -72,34 +71,6 @@ def scene_from(config) -> Scene:
         curve_p_max=float(cur.get("p_max", 2.5)), curve_V_max=float(cur.get("V_max", 150.0)),
         curve_points=int(cur.get("points", 400)), flush_seconds=float(cfg["output"].get("flush_seconds", 5.0)),
     )
-
-
-@dataclass(frozen=True)
-class AccuracySettings:
-    cells: int
-    rtol: float
-    atol: float
-
-
-#: Measured error model of the graded grid (``dedae bench``): the largest relative error of V(t) is
-#: C_SPACE / N^2 from the space discretisation (second order, SPEC 2; err_V N^2 = 3.00 on S2, the ramp to
-#: its critical voltage, and below that on S1) plus a time error of about rtol (atol = 1e-2 rtol; measured
-#: 0.3-1 rtol on S1 and S2). The space part gets SPACE_SHARE of the budget, the time part RTOL_SHARE.
-C_SPACE = 3.0
-SPACE_SHARE = 0.8
-RTOL_SHARE = 0.1
-MIN_CELLS, MAX_CELLS = 20, 4000
-
-
-def accuracy_settings(accuracy: float) -> AccuracySettings:
-    """N, rtol and atol for a requested relative error ``accuracy`` in V (numerics.accuracy).
-
-    N = ceil(sqrt(C_SPACE / (SPACE_SHARE accuracy))) cells and rtol = RTOL_SHARE accuracy, atol = 1e-2 rtol
-    (the states are O(1)). Monotone: a smaller accuracy never gives fewer cells or a looser tolerance.
-    The pole stretch converges with a larger constant (about 1.3 times V's error on S1 and S2)."""
-    n = int(np.clip(np.ceil(np.sqrt(C_SPACE / (SPACE_SHARE * accuracy))), MIN_CELLS, MAX_CELLS))
-    rtol = min(1e-3, float(f"{RTOL_SHARE * accuracy:.12g}"))  # 1e-06, not 1.0000000000000002e-06
-    return AccuracySettings(n, rtol, float(f"{rtol / 100.0:.12g}"))
 
 
 def run(config, progress=None, checkpoint=None, should_stop=None):

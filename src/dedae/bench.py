@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dedae import api as _api
+from dedae import accuracy as _accuracy
 from dedae.api import scene_from
 from dedae.config import load_config
 from dedae.equilibrium import Frozen, NoConvergence
@@ -473,7 +473,7 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
             consts = [r["err_V"] * r["cells"] ** 2 for r in tight if r["cells"] >= 50]
             if consts:
                 L += ["", "Space error constant err_V N^2 at the tightest rtol (N >= 50): "
-                      + ", ".join(f"{c:.2f}" for c in consts) + f" (model C_SPACE = {_api.C_SPACE})"]
+                      + ", ".join(f"{c:.2f}" for c in consts) + f" (model C_SPACE = {_accuracy.C_SPACE})"]
             best = [r for r in sel if np.isfinite(r["err_V"]) and r["err_V"] <= 1e-4]
             if best:
                 b = min(best, key=lambda r: r["wall_s"])

@@ -200,8 +200,24 @@ def load_config(path_or_mapping, overrides: Iterable = ()) -> Config:
         explicit.add(key)
 
     data = _resolve(raw, stem)
+    _resolve_accuracy(data, explicit)
     return Config(data=data, yaml=dump_yaml(data), name=data["name"], source=source, overrides=overrides,
                   explicit=frozenset(explicit))
+
+
+def _resolve_accuracy(data: dict, explicit: set) -> None:
+    """numerics.accuracy picks cells, rtol and atol where the user set none of them (an explicit key wins);
+    written into the data, so the resolved config (archive, sweep case) states the numerics that ran."""
+    from dedae.accuracy import accuracy_settings
+
+    num = data["numerics"]
+    acc = num["accuracy"]
+    picked = accuracy_settings(float(acc)) if acc is not None else None
+    for key, attr in (("cells", "cells"), ("rtol", "rtol"), ("atol", "atol")):
+        path = f"numerics.{key}"
+        if any(path == e or path.startswith(e + ".") for e in explicit):  # the key or its section
+            continue
+        num[key] = getattr(picked, attr) if picked is not None else DEFAULTS["numerics"][key]
 
 
 def _given(raw, schema=DEFAULTS, prefix="") -> list[str]:
