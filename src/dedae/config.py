@@ -466,7 +466,7 @@ CHECKS: dict[str, Callable] = {
     "material.branches": _branches,
     "air.control": choice("fixed", "pressure"),
     "air.p0": _pos(),
-    "air.chamber_volume": _pos(),
+    "air.chamber_volume": num(1e-3, allowed="a number >= 1e-3 (in R^3; the bulge itself is of order 1)"),
     "air.p_atm": _pos(),
     "air.pressure": _pos("a number > 0 (null: air.p0)", nullable=True),
     "air.adiabatic_exponent": num(1, allowed="a number >= 1 (1: isothermal)"),
