@@ -274,3 +274,40 @@ def test_cli_on_an_existing_scheduler(tmp_path, client, capsys):
     rows = sweep.read_table(str(tmp_path / "e" / "study.h5"))
     assert [r["status"] for r in rows] == ["complete", "complete"]
     assert len(client.scheduler_info()["workers"]) == 2  # the cluster outlives the study
+
+
+@pytest.mark.hard
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGKILL])
+@pytest.mark.parametrize("moment", [1, 3, 6])
+def test_signals_at_several_moments_of_a_study(tmp_path, client, sig, moment):
+    """A handful of moments per signal: after `moment` finished cases the study is signalled (SIGKILL: the
+    whole process tree); every archive left is readable and honest, and the rerun computes only the rest."""
+    import yaml
+    folder = tmp_path / "m"
+    study = {"name": "m", "base": {**BASE, "time": {"t_end": 2.0, "outputs": 5}, "numerics": {"cells": 24}},
+             "vary": {"air.chamber_volume": [150 + 50 * i for i in range(12)]}, "folder": str(folder)}
+    f = tmp_path / "m.yaml"
+    f.write_text(yaml.safe_dump(study))
+    proc = _cli("sweep", str(f), "--workers", "2", "--no-plots")
+    deadline = time.monotonic() + 300
+    while _done_rows(folder) < moment and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    if proc.poll() is not None:
+        pytest.skip("study finished before the signal")
+    if sig == signal.SIGKILL:
+        os.killpg(proc.pid, sig)
+    else:
+        os.kill(proc.pid, sig)
+    _, err = proc.communicate(timeout=120)
+    assert b"Traceback" not in err
+    if sig != signal.SIGKILL:
+        assert proc.returncode == 130
+    st = sweep.load_study(study)
+    done_before = {c.key for c in st.cases if sweep.is_done(c.archive)}
+    assert len(done_before) >= moment
+    for c in st.cases:
+        if os.path.exists(c.archive):
+            assert archive.info(c.archive)["status"] in ("complete", "interrupted")
+    out = sweep.execute(st, client=client)
+    assert set(out.computed) == {c.key for c in st.cases} - done_before
+    assert all(r["status"] == "complete" for r in out.rows)
