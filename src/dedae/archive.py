@@ -30,6 +30,7 @@ killed at any moment leaves the old archive, none, or the new one; never a parti
 from __future__ import annotations
 
 import datetime as _dt
+import io
 import json
 import math
 import os
@@ -134,21 +135,30 @@ def write(result: Result, path, config_yaml: str, provenance_extra: dict | None 
 
     Returns the path written. The folder must exist.
     """
+    return write_h5_atomic(path, lambda f: _write_into(f, result, config_yaml, provenance_extra or {}))
+
+
+def write_h5_atomic(path, fill) -> str:
+    """Build an HDF5 file with ``fill(h5py.File)`` in memory and put it at ``path`` atomically."""
     import h5py
 
+    # built in memory, then written with plain file I/O: a full disk is then a clean OSError, not an HDF5
+    # library failure half-way through (which leaves HDF5 objects that crash the interpreter at exit)
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
+        fill(f)
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+def write_bytes_atomic(path, data: bytes) -> str:
+    """Put ``data`` at ``path``: a temporary file beside it, fsync, ``os.replace``, fsync of the folder."""
     path = os.fspath(path)
     folder = os.path.dirname(os.path.abspath(path))
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
     os.close(fd)
     try:
-        # built in memory, then written with plain file I/O: a full disk is then a clean OSError, not an HDF5
-        # library failure half-way through (which leaves HDF5 objects that crash the interpreter at exit)
-        with h5py.File(tmp, "w", driver="core", backing_store=False) as f:
-            _write_into(f, result, config_yaml, provenance_extra or {})
-            f.flush()
-            image = f.id.get_file_image()
         with open(tmp, "wb") as fh:
-            fh.write(image)
+            fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
         os.chmod(tmp, 0o644)

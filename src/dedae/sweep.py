@@ -30,7 +30,6 @@ import itertools
 import json
 import math
 import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -370,7 +369,7 @@ def write_table(study: Study, rows: list[dict], meta: dict) -> None:
     """study.csv and study.h5 (both atomic: written beside, then renamed)."""
     import h5py
 
-    from dedae.archive import _dedae_version
+    from dedae.archive import _dedae_version, write_bytes_atomic, write_h5_atomic
 
     os.makedirs(study.folder, exist_ok=True)
     cols = _columns(study)
@@ -380,28 +379,27 @@ def write_table(study: Study, rows: list[dict], meta: dict) -> None:
     for r in rows:
         w.writerow(["" if (isinstance(r[c], float) and math.isnan(r[c])) else (f"{r[c]:.10g}" if isinstance(r[c], float) else r[c])
                     for c in cols])
-    _atomic(os.path.join(study.folder, "study.csv"), lambda tmp: Path(tmp).write_text(buf.getvalue(), encoding="utf-8"))
+    write_bytes_atomic(os.path.join(study.folder, "study.csv"), buf.getvalue().encode("utf-8"))
     desc = {name: d for name, _, d in COLUMNS}
 
-    def h5(tmp):
-        with h5py.File(tmp, "w") as f:
-            f.attrs["study_yaml"] = study.yaml
-            f.attrs["name"] = study.name
-            f.attrs["dedae_version"] = _dedae_version()
-            f.attrs["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-            for k, v in meta.items():
-                f.attrs[k] = v if isinstance(v, (int, float, str)) else json.dumps(v)
-            g = f.create_group("cases")
-            g.attrs["columns"] = json.dumps(cols)
-            for c in cols:
-                vals = [r[c] for r in rows]
-                if all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in vals):
-                    ds = g.create_dataset(c, data=np.asarray(vals, dtype=float))
-                else:
-                    ds = g.create_dataset(c, data=np.asarray([str(v) for v in vals], dtype=h5py.string_dtype()))
-                ds.attrs["description"] = desc.get(c, f"varied config key {c}")
+    def fill(f):
+        f.attrs["study_yaml"] = study.yaml
+        f.attrs["name"] = study.name
+        f.attrs["dedae_version"] = _dedae_version()
+        f.attrs["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        for k, v in meta.items():
+            f.attrs[k] = v if isinstance(v, (int, float, str)) else json.dumps(v)
+        g = f.create_group("cases")
+        g.attrs["columns"] = json.dumps(cols)
+        for c in cols:
+            vals = [r[c] for r in rows]
+            if all(isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) for v in vals):
+                ds = g.create_dataset(c, data=np.asarray(vals, dtype=float))
+            else:
+                ds = g.create_dataset(c, data=np.asarray([str(v) for v in vals], dtype=h5py.string_dtype()))
+            ds.attrs["description"] = desc.get(c, f"varied config key {c}")
 
-    _atomic(os.path.join(study.folder, "study.h5"), h5)
+    write_h5_atomic(os.path.join(study.folder, "study.h5"), fill)
 
 
 def read_table(path: str) -> list[dict]:
@@ -414,21 +412,6 @@ def read_table(path: str) -> list[dict]:
         data = {c: g[c].asstr()[...].tolist() if g[c].dtype.kind == "O" else g[c][...].tolist() for c in cols}
     n = len(next(iter(data.values()))) if data else 0
     return [{c: data[c][i] for c in cols} for i in range(n)]
-
-
-def _atomic(path: str, write) -> None:
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=os.path.dirname(path) or ".")
-    os.close(fd)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
 
 
 # =========================================================================================== execution
