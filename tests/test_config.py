@@ -233,7 +233,8 @@ def test_explicit_keys_are_recorded_from_file_mapping_and_set(tmp_path):
 
 
 def test_accuracy_picks_cells_and_rtol_but_explicit_keys_win(tmp_path):
-    from dedae.api import accuracy_settings, scene_from
+    from dedae.accuracy import accuracy_settings
+    from dedae.api import scene_from
 
     auto = accuracy_settings(1e-4)
     sc = scene_from(load_config({"numerics": {"accuracy": 1e-4}}))
@@ -251,7 +252,7 @@ def test_accuracy_picks_cells_and_rtol_but_explicit_keys_win(tmp_path):
 
 
 def test_accuracy_maps_monotonically():
-    from dedae.api import accuracy_settings
+    from dedae.accuracy import accuracy_settings
 
     accs = [0.09, 3e-2, 1e-2, 1e-3, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7]
     picks = [accuracy_settings(a) for a in accs]

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from dedae.accuracy import accuracy_settings
 from dedae.grid import Grid
 from dedae.loading import VoltageProgram
 from dedae.material import Branch, Material
@@ -25,9 +24,9 @@ def material_from(cfg: dict) -> Material:
     return Material.paper(k, jlim)
 
 
-def grid_from(cfg: dict, cells: int | None = None) -> Grid:
+def grid_from(cfg: dict) -> Grid:
     num = cfg["numerics"]
-    n = int(cells if cells is not None else num["cells"])
+    n = int(num["cells"])
     if num.get("grid", "graded") == "uniform":
         return Grid.uniform(n)
     return Grid.graded(n, float(num.get("grading", 1.5)))
@@ -47,18 +46,11 @@ def scene_from(config) -> Scene:
     ev = cfg["events"]
     cur = cfg.get("curve", {})
     num = cfg["numerics"]
-    cells, rtol, atol = num.get("cells"), num.get("rtol"), num["atol"]
-    if num.get("accuracy") is not None:
-        # the accuracy picks what the user left at its default; an explicit cells/rtol/atol wins
-        # (a plain dict carries no record of what was explicit: the accuracy then picks all three)
-        given = config.is_explicit if hasattr(config, "is_explicit") else (lambda key: False)
-        auto = accuracy_settings(float(num["accuracy"]))
-        cells = cells if given("numerics.cells") else auto.cells
-        rtol = rtol if given("numerics.rtol") else auto.rtol
-        atol = atol if given("numerics.atol") else auto.atol
+    # numerics.accuracy is already resolved into cells/rtol/atol by the config layer (dedae.config)
+    rtol, atol = num["rtol"], num["atol"]
     return Scene(
         name=str(cfg.get("name") or "run"), analysis=cfg["analysis"], material=material_from(cfg),
-        grid=grid_from(cfg, cells), air_control=air["control"], p0=float(air["p0"]),
+        grid=grid_from(cfg), air_control=air["control"], p0=float(air["p0"]),
         chamber_volume=float(air["chamber_volume"]), p_atm=float(air["p_atm"]),
         kappa=float(air.get("adiabatic_exponent", 1.0)),
         pressure_hold=None if air.get("pressure") is None else float(air["pressure"]),

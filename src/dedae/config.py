@@ -149,8 +149,7 @@ class Config:
 
     def is_explicit(self, key: str) -> bool:
         """True when ``key`` (or a section above it) was given by the user rather than defaulted."""
-        parts = key.split(".")
-        return any(".".join(parts[: i + 1]) in self.explicit for i in range(len(parts)))
+        return _given_in(self.explicit, key)
 
     def get(self, key: str, default: Any = KeyError):
         node: Any = self.data
@@ -205,6 +204,12 @@ def load_config(path_or_mapping, overrides: Iterable = ()) -> Config:
                   explicit=frozenset(explicit))
 
 
+def _given_in(explicit, key: str) -> bool:
+    """``key`` or a section above it is among the explicitly given paths."""
+    parts = key.split(".")
+    return any(".".join(parts[: i + 1]) in explicit for i in range(len(parts)))
+
+
 def _resolve_accuracy(data: dict, explicit: set) -> None:
     """numerics.accuracy picks cells, rtol and atol where the user set none of them (an explicit key wins);
     written into the data, so the resolved config (archive, sweep case) states the numerics that ran."""
@@ -213,11 +218,9 @@ def _resolve_accuracy(data: dict, explicit: set) -> None:
     num = data["numerics"]
     acc = num["accuracy"]
     picked = accuracy_settings(float(acc)) if acc is not None else None
-    for key, attr in (("cells", "cells"), ("rtol", "rtol"), ("atol", "atol")):
-        path = f"numerics.{key}"
-        if any(path == e or path.startswith(e + ".") for e in explicit):  # the key or its section
-            continue
-        num[key] = getattr(picked, attr) if picked is not None else DEFAULTS["numerics"][key]
+    for key in ("cells", "rtol", "atol"):
+        if not _given_in(explicit, f"numerics.{key}"):
+            num[key] = getattr(picked, key) if picked is not None else DEFAULTS["numerics"][key]
 
 
 def _given(raw, schema=DEFAULTS, prefix="") -> list[str]:
