@@ -221,7 +221,7 @@ def _jump_event(t, phi, st_before, st_after, i_before, i_after, G_before, G_afte
         "G_before": G_before, "G_after": G_after, "index_before": int(i_before), "index_after": int(i_after)})
 
 
-def _critical_from_history(rec: Recorder, rate: float):
+def _critical_from_history(rec: Recorder):
     """Ramps: the run's critical voltage (SPEC 3 caution): the earlier of the first snap-through and the first
     voltage-driven growth episode, labelled ``steepest_growth`` (max dV/dphi of that episode).
 
@@ -252,7 +252,7 @@ def _critical_from_history(rec: Recorder, rate: float):
     V = np.array(rec.step_V)
     L = np.array(rec.step_pole)
     # the voltage of each step (a table or a ramp held at phi_end is not rate * t); dV/dphi over the step
-    P = np.array(rec.step_phi) if len(rec.step_phi) == len(t) else rate * t
+    P = np.array(rec.step_phi)
     growth = creep = None
     if len(t) >= 3:
         dt = np.diff(t)
@@ -260,7 +260,8 @@ def _critical_from_history(rec: Recorder, rate: float):
         for e in snaps:  # a jump is an event, not growth: drop the step intervals that span one
             eps = 1e-9 * max(1.0, abs(e.t))
             ok &= ~((t[:-1] <= e.t + eps) & (t[1:] >= e.t - eps))
-        slope = np.diff(V)[ok] / dt[ok]
+        dV = np.diff(V)[ok]
+        slope = dV / dt[ok]
         tmid = 0.5 * (t[1:][ok] + t[:-1][ok])
         lmid = 0.5 * (L[1:][ok] + L[:-1][ok])
         pmid = 0.5 * (P[1:][ok] + P[:-1][ok])
@@ -274,7 +275,7 @@ def _critical_from_history(rec: Recorder, rate: float):
                 continue
             if phi_i * phi_i * lmid[i] ** 2 >= 0.05 and dphi[i] > 0:  # while the voltage rises
                 growth = {"kind": "steepest_growth", "t": float(tmid[i]), "phi": float(phi_i),
-                          "V": float(np.interp(tmid[i], t, V)), "dV_dphi": float(slope[i] * dt[ok][i] / dphi[i])}
+                          "V": float(np.interp(tmid[i], t, V)), "dV_dphi": float(dV[i] / dphi[i])}
                 # against the mean growth since the start: ~1 is a gradual rise, not an instability
                 mean = (growth["V"] - V[0]) / max(phi_i - P[0], 1e-300)
                 growth["sharpness"] = float(growth["dV_dphi"] / mean) if mean > 0 else float("inf")
@@ -290,11 +291,11 @@ def _critical_from_history(rec: Recorder, rate: float):
     return crit
 
 
-def _settled_critical(rec: Recorder, rate: float, phi_now: float):
+def _settled_critical(rec: Recorder, phi_now: float):
     """The critical voltage once later data can no longer change it: a snap-through, or a growth episode
     whose dV/dt has already fallen to half its peak (its prominence can only grow) and that is 2e-3 in phi
     behind, so no fold right after it can claim it (see _critical_from_history)."""
-    crit = _critical_from_history(rec, rate)
+    crit = _critical_from_history(rec)
     if crit is None:
         return None
     if crit["kind"] == "snap_through" or phi_now > crit["phi"] + 2e-3:
@@ -360,27 +361,26 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
     def state_events(fired, t, q, z1, z2, p, ct):
         """Record the stress/field/lock events that fired; the Result that ends the run, or None."""
         phi = voltage(t)
-        crit = (lambda: _critical_from_history(rec, voltage.rate))  # noqa: E731
         if fired[ev.HOOP] != 0:
             kind = "hoop_compression" if fired[ev.HOOP] < 0 else "hoop_release"
             rec.events.append(Event(kind, t, phi, {"X": ev.where(ct, ev.HOOP, X_mid)}))
             if kind == "hoop_compression" and scene.hoop == "stop":
                 rec.store(t, q, z1, z2, p, phi)
-                return rec.result("stopped: hoop_compression", critical=crit())
+                return rec.result("stopped: hoop_compression", critical=_critical_from_history(rec))
         if fired[ev.SLACK] != 0:
             # meridional tension lost: without a tension-field model the equations are ill-posed beyond
             rec.events.append(Event("slack", t, phi, {"X": ev.where(ct, ev.SLACK, X_mid)}))
             rec.store(t, q, z1, z2, p, phi)
-            return rec.result("stopped: slack (meridional tension lost; no tension-field model)", critical=crit())
+            return rec.result("stopped: slack (meridional tension lost; no tension-field model)", critical=_critical_from_history(rec))
         if fired[ev.BREAKDOWN] != 0:
             rec.events.append(Event("breakdown", t, phi, {"X": ev.where(ct, ev.BREAKDOWN, X_mid)}))
             rec.store(t, q, z1, z2, p, phi)
-            return rec.result("stopped: breakdown", critical=crit())
+            return rec.result("stopped: breakdown", critical=_critical_from_history(rec))
         if fired[ev.LOCK] != 0:
             rec.events.append(Event("gent_lock", t, phi, {"X": ev.where(ct, ev.LOCK, X_mid)}))
             if scene.gent_lock == "stop":
                 rec.store(t, q, z1, z2, p, phi)
-                return rec.result("stopped: gent_lock", critical=crit())
+                return rec.result("stopped: gent_lock", critical=_critical_from_history(rec))
         return None
 
     before_start = None  # event values of the state before the latest jump (None: the run's start)
@@ -416,17 +416,17 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
         # stop requests are honoured before a solver exists or after it has stepped: a SuperLU_MT solver
         # freed before its first step (no factorisation yet) crashes the interpreter (sksundae 1.2)
         if should_stop is not None and should_stop():
-            return rec.result("interrupted", critical=_critical_from_history(rec, voltage.rate))
+            return rec.result("interrupted", critical=_critical_from_history(rec))
         solver = _make_ida(scene, dae, eventsfn, jacfn)
         solver.init_step(t, y0, yp0)
         restart = False
         first = True
         while not restart:
             if not first and should_stop is not None and should_stop():
-                return rec.result("interrupted", critical=_critical_from_history(rec, voltage.rate))
+                return rec.result("interrupted", critical=_critical_from_history(rec))
             if not first and rec.steps >= scene.max_steps:
                 return rec.result(f"failed: more than {scene.max_steps} steps",
-                                  critical=_critical_from_history(rec, voltage.rate))
+                                  critical=_critical_from_history(rec))
             first = False
             # stop only where the voltage's rate jumps; outputs come from IDA's interpolant (below): a stop
             # at every output time would cap the step size and cost steps and Jacobians (S1: ~2x wall time)
@@ -439,7 +439,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
             rec.seg_nfev, rec.seg_njev = int(r.nfev), int(r.njev)
             if r.status < 0:
                 return rec.result(f"failed: IDA: {r.message} at t = {float(r.t):.6g}",
-                                  critical=_critical_from_history(rec, voltage.rate))
+                                  critical=_critical_from_history(rec))
             if r.status == 0 and float(r.t) <= t:
                 continue  # after an interpolated output IDA first returns its current point again: no step
             rec.steps += 1
@@ -469,7 +469,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                         ri = solver.step(t_out, method="normal")
                     if ri.status < 0 or abs(float(ri.t) - t_out) > eps_t:
                         return rec.result(f"failed: IDA output at t = {t_out:.6g}: {ri.message}",
-                                          critical=_critical_from_history(rec, voltage.rate))
+                                          critical=_critical_from_history(rec))
                     yi = np.array(ri.y, dtype=float)
                     qi, a1, a2 = (np.array(a) for a in dae.split(yi))
                     # index 1: the shape and p are functions of the dashpot states; re-solve them at the
@@ -480,7 +480,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                     rec.store(t_out, qi, a1, a2, float(gas.pressure(mem.volume(qi))), voltage(t_out))
                 k_out += 1
                 if scene.stop_at_critical and voltage.kind != "constant":
-                    crit = _settled_critical(rec, voltage.rate, voltage(t))
+                    crit = _settled_critical(rec, voltage(t))
                     if crit is not None:
                         return rec.result("stopped: critical voltage reached", critical=crit)
             if r.status != 2:
@@ -515,7 +515,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                     rec.store(t, q, z1, z2, p, phi)
                     kind, status = _no_landing(exc, scene)
                     rec.events.append(Event(kind, t_fold, phij, {"reason": str(exc)}))
-                    return rec.result(status, critical=_critical_from_history(rec, voltage.rate))
+                    return rec.result(status, critical=_critical_from_history(rec))
                 st_b = frozen.state(q)
                 st_a = frozen.state(q_after)
                 if abs(st_a["V"] - st_b["V"]) < 1e-3 * max(1.0, st_b["V"]) or st_a["potential"] > st_b["potential"]:
@@ -531,7 +531,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                 rec.events.append(_jump_event(t_fold, phij, st_b, st_a, ib, ia, st_b["potential"], st_a["potential"]))
                 fold_fraction = scene.fold_fraction
                 if scene.snap == "stop":
-                    return rec.result("stopped: snap_through", critical=_critical_from_history(rec, voltage.rate))
+                    return rec.result("stopped: snap_through", critical=_critical_from_history(rec))
                 q, z1, z2, p, t = q_after, zf1, zf2, st_a["p"], tj
                 while k_out < len(outputs) and outputs[k_out] < t:
                     k_out += 1  # outputs inside the (tiny) extrapolated interval are covered by the jump states
@@ -540,7 +540,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
         rec.nfev += rec.seg_nfev
         rec.njev += rec.seg_njev
         rec.seg_nfev = rec.seg_njev = 0
-    return rec.result("complete", critical=_critical_from_history(rec, voltage.rate) if voltage.kind != "constant" else None)
+    return rec.result("complete", critical=_critical_from_history(rec) if voltage.kind != "constant" else None)
 
 
 def _newton_step(prob: Frozen, q):
@@ -678,7 +678,7 @@ def run_quasistatic(scene: Scene, progress=None, checkpoint=None, should_stop=No
     order = np.argsort(np.array(rec.t), kind="stable")
     _reorder(rec, order)
     curve = _curve_from(rows) if rows else None
-    crit = _critical_from_history(rec, vp.rate if vp.kind == "ramp" else 1.0) if vp.kind != "constant" else None
+    crit = _critical_from_history(rec) if vp.kind != "constant" else None
     return rec.result(status, curve=curve, critical=crit)
 
 
