@@ -77,6 +77,13 @@ def test_ramp_end_and_limits(tmp_path):
     assert all(set(c.limits) <= keys and len(c.limits) == 2 for c in runs)
 
 
+def test_a_fluid_membrane_gets_no_long_time_limit(tmp_path):
+    base = {**BASE, "material": {"k": 0.0}, "voltage": {"program": "ramp", "rate": 1.0, "phi_end": 0.2}}
+    st = sweep.load_study(_study(tmp_path, base=base, vary={"voltage.rate": [1.0, 2.0]}, limits=True))
+    assert [c.role for c in st.cases] == ["run", "run", "short_limit"]
+    assert all(c.limits[1] == "" for c in st.runs())
+
+
 @pytest.mark.parametrize("bad, key", [
     ({"vary": {"air.chamber_volum": [1, 2]}}, "air.chamber_volum"),
     ({"vary": {"air.chamber_volume": [100, -5]}}, "air.chamber_volume"),

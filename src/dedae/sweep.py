@@ -247,10 +247,10 @@ def load_study(path_or_mapping, overrides: Iterable = (), folder: str | None = N
         if limits:
             keys = []
             for role in ("short", "long"):
-                d = _limit_config(cfg, role)
-                if role == "long" and float(d["material"]["k"]) <= 0.0:
+                if role == "long" and float(cfg.get("material.k")) <= 0.0:
                     keys.append("")  # a fluid (k = 0) has no long-time equilibrium
                     continue
+                d = _limit_config(cfg, role)
                 lk = case_hash(d)
                 keys.append(lk)
                 extra.setdefault(lk, (f"{role}_limit", params, d))
