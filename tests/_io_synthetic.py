@@ -1,4 +1,4 @@
-"""A small synthetic Result for the I/O tests (config, archive, CLI): no physics involved."""
+"""Small synthetic helpers for the I/O tests (config, archive, CLI): a Result with no physics, config keys."""
 
 from __future__ import annotations
 
@@ -41,3 +41,12 @@ def make_curve_result(name="curve", status="complete") -> Result:
     """A curve analysis: no time series at all."""
     r = make_result(name=name, status=status, analysis="curve", n_out=0, n_branches=0, events=False)
     return r
+
+
+def leaf_keys(tree, prefix=""):
+    """The dotted keys of a nested config mapping's leaves (sections left out)."""
+    for k, v in tree.items():
+        if isinstance(v, dict):
+            yield from leaf_keys(v, prefix + k + ".")
+        else:
+            yield prefix + k

@@ -8,17 +8,10 @@ import re
 import pytest
 import yaml
 
+from _io_synthetic import leaf_keys
 from dedae.config import DEFAULTS, Config, ConfigError, load_config, parse_yaml
 
 LINE = re.compile(r"^(?P<key>\S+): (?P<what>.+); allowed: (?P<allowed>.+)$")
-
-
-def _leaves(tree, prefix=""):
-    for k, v in tree.items():
-        if isinstance(v, dict):
-            yield from _leaves(v, prefix + k + ".")
-        else:
-            yield prefix + k
 
 
 def test_interface_keys_have_documented_defaults(tmp_path):
@@ -44,7 +37,7 @@ def test_interface_keys_have_documented_defaults(tmp_path):
     for key, value in expected.items():
         assert cfg.get(key) == value, key
     # every default is present in the resolved data, and nothing else
-    assert sorted(_leaves(cfg.data)) == sorted(_leaves(DEFAULTS))
+    assert sorted(leaf_keys(cfg.data)) == sorted(leaf_keys(DEFAULTS))
     with pytest.raises(KeyError):
         cfg.get("material.nope")
 

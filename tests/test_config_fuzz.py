@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 from dedae import archive, cli
 from dedae.config import DEFAULTS, Config, ConfigError, load_config
 
-from _io_synthetic import make_result
+from _io_synthetic import leaf_keys, make_result
 
 LINE = re.compile(r"^(?P<key>'(?:[^'\\]|\\.)*'|\"(?:[^\"\\]|\\.)*\"|[^\s;'\"]+): (?P<what>[^\n]+); "
                   r"allowed: (?P<allowed>[^\n]+)$")
@@ -38,15 +38,7 @@ HONEST = re.compile(r"^(complete|interrupted|stopped: \S.*|failed: \S.*)$")
 TINY = {"numerics": {"cells": 10}, "time": {"t_end": 0.05, "outputs": 3}, "voltage": {"phi": 0.05}}
 
 
-def _leaves(tree, prefix=""):
-    for k, v in tree.items():
-        if isinstance(v, dict):
-            yield from _leaves(v, prefix + k + ".")
-        else:
-            yield prefix + k
-
-
-LEAVES = sorted(_leaves(DEFAULTS))
+LEAVES = sorted(leaf_keys(DEFAULTS))
 SECTIONS = sorted(k for k, v in DEFAULTS.items() if isinstance(v, dict))
 # a value may be refused under the key it must agree with (config._consistency)
 PARTNERS = {"voltage.program": {"voltage.table"}, "time.t_end": {"time.outputs"},

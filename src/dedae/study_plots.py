@@ -28,10 +28,6 @@ def _num(v) -> float:
         return math.nan
 
 
-def _others(rows, varied):
-    return [k for k in varied if k != RATE]
-
-
 def _group_label(key_vals) -> str:
     return ", ".join(f"{k.rsplit('.', 1)[-1]} = {v:g}" if isinstance(v, (int, float)) else f"{k.rsplit('.', 1)[-1]} = {v}"
                      for k, v in key_vals)
@@ -43,7 +39,7 @@ def plot_critical_vs_rate(rows: list[dict], varied: list[str], path) -> str:
     ax = axes[0, 0]
     try:
         runs = [r for r in rows if r["role"] == "run"]
-        others = _others(rows, varied)
+        others = [k for k in varied if k != RATE]  # one curve per combination of these
         groups: dict[tuple, list] = {}
         for r in runs:
             groups.setdefault(tuple(r[k] for k in others), []).append(r)
