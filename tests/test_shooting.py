@@ -154,3 +154,29 @@ def test_equal_error_ratio_interpolates_the_pareto_fronts():
     assert rows and all(how == "interpolated" for *_, how in rows)
     for err, ta, tb, q, _ in rows:
         assert q == pytest.approx(0.2 * err ** -0.25, rel=1e-9)
+
+
+def test_equal_error_ratio_reads_the_dae_front_at_a_single_shooting_point():
+    from dedae.bench_baseline import equal_error_ratios
+
+    dae = [(e, 0.1 * e ** -0.5) for e in np.geomspace(1e-6, 1e-2, 5)]
+    inside = equal_error_ratios(dae, [(1e-4, 30.0)])
+    assert inside[0][-1] == "interpolated" and inside[0][1] == pytest.approx(10.0, rel=1e-9)
+    beyond = equal_error_ratios(dae, [(1e-8, 30.0)])  # more accurate than the whole DAE front
+    assert beyond[0][-1] == "extrapolated" and beyond[0][1] == pytest.approx(1000.0, rel=1e-9)
+
+
+def test_paper_time_scheme_is_first_order_and_agrees_with_the_adaptive_one():
+    """stepper='euler' (the paper's fixed time increment, explicit dashpot update): halving dt halves the
+    V(t) error against the adaptive Dormand-Prince run on the same nodes, to within 20 %."""
+    mat, t_out = Material.paper(0.5), np.linspace(0.0, 0.1, 3)
+    ref = sh.run_transient(mat, 1.9, 275.0, 0.12, t_out, M=5, rtol=1e-8)
+    errs = []
+    for dt in (1e-2, 5e-3):
+        r = sh.run_transient(mat, 1.9, 275.0, 0.12, t_out, M=5, rtol=1e-8, stepper="euler", dt=dt)
+        assert r.status == "complete" and r.steps == round(0.1 / dt)
+        errs.append(np.max(np.abs(r.V - ref.V) / ref.V))
+    assert 1e-6 < errs[1] < errs[0] < 1e-2
+    assert errs[0] / errs[1] == pytest.approx(2.0, rel=0.2)
+    with pytest.raises(ValueError, match="dt > 0"):
+        sh.run_transient(mat, 1.9, 275.0, 0.12, t_out, M=5, stepper="euler")

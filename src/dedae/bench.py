@@ -395,7 +395,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         solver_ns, scale_ns_, asks, prof = [25], [100, 200, 400], [], (50, 1e-5)
     else:
         ref_ns, ref_rtol = {"S1": (200, 400, 800), "S2": (200, 400, 800), "S3": (100, 200, 400)}, 1e-9
-        ladder_, rtols_, s3_ladder = [25, 50, 100, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
+        ladder_, rtols_, s3_ladder = [25, 50, 100, 150, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
             [25, 50, 100, 200]
         solver_ns, scale_ns_, asks, prof = [25, 50], [100, 200, 400, 800, 1600], [1e-3, 1e-5], (155, 1e-5)
     ladder = list(ladder) if ladder else ladder_
@@ -417,7 +417,9 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         from dedae import bench_baseline  # the paper's shooting method beside the DAE, in this process
 
         log("baseline: shooting against the DAE on S1 and S3")
-        base_lines = bench_baseline.run(out, quick=quick)
+        s1_rows = [r for r in rows if r["scene"] == "S1" and r.get("solver", "sparse") == "sparse"]
+        base_lines = bench_baseline.run(out, quick=quick,
+                                        s1_whole=(refs["S1"], s1_rows) if "S1" in scenes else None)
     total = time.perf_counter() - t_start
 
     fields = ["scene", "cells", "rtol", "solver", "wall_s", "steps", "nfev", "njev", "nevents", "err_V", "err_pole",

@@ -68,12 +68,32 @@ def s1_dae(cells: int, rtol: float, t_out):
     return V, wall, cpu, res.solver.steps
 
 
-def s1_shoot(M: int, rtol: float, t_out):
+def s1_shoot(M: int, rtol: float, t_out, stepper: str = "dopri", dt: float | None = None):
+    """The shooting transient on S1: V after the switch-on at the output times, wall and cpu seconds, shots."""
     res, wall, cpu = _timed(lambda: sh.run_transient(Material.paper(0.5), S1_P0, S1_VC, S1_PHI, t_out, M=M,
-                                                     rtol=rtol))
+                                                     rtol=rtol, stepper=stepper, dt=dt))
     if res.status != "complete":
-        raise RuntimeError(f"shooting S1 run M = {M}: {res.status}")
+        raise RuntimeError(f"shooting S1 run M = {M} ({stepper}): {res.status}")
     return res.V, wall, cpu, res.shots
+
+
+def s1_whole_shoot(M: int, rtol: float, ref: dict, stepper: str = "dopri", dt: float | None = None):
+    """The shooting on the whole S1 (t in [0, 10], the outputs of the bench's reference, through the snap):
+    the bench's V(t) error (outputs within AWAY of the snap left out), wall s, cpu s, shots.
+    t = 0 compares the state before the switch-on, as the DAE's first stored output does."""
+    from dedae import bench  # the reference and its error measure (bench imports this module lazily)
+
+    t_out = np.asarray(ref["t"], dtype=float)
+    res, wall, cpu = _timed(lambda: sh.run_transient(Material.paper(0.5), S1_P0, S1_VC, S1_PHI, t_out, M=M,
+                                                     rtol=rtol, stepper=stepper, dt=dt))
+    if res.status != "complete" or len(res.V) != len(t_out):
+        raise RuntimeError(f"shooting whole S1 run M = {M} ({stepper}): {res.status}")
+    V = res.V.copy()
+    V[0] = res.V0
+    snap = res.snaps[0] if res.snaps else None
+    m = {"V": V, "pole": np.full_like(V, np.nan), "snap_t": snap.t if snap else np.nan,
+         "jump": (snap.V_after - snap.V_before) if snap else np.nan}
+    return bench.errors("S1", m, ref)["err_V"], wall, cpu, res.shots
 
 
 # ====================================================================== S3
@@ -264,6 +284,13 @@ def equal_error_ratios(dae_pts, shoot_pts, n_levels: int = 3):
     (how = "interpolated"); when the ranges do not overlap, at the more accurate front's least accurate point,
     with the other front extrapolated along its last segment (how = "extrapolated")."""
     fa, fb = pareto(dae_pts), pareto(shoot_pts)
+    if len(fa) >= 2 and len(fb) == 1:  # one shooting run: the DAE front read at its error
+        err, tb = fb[0]
+        ta = time_at_error(fa, err)
+        how = "interpolated" if ta is not None else "extrapolated"
+        if ta is None:
+            ta = extrapolated_time(fa if err < fa[-1][0] else fa[:2], err)
+        return [(float(err), ta, tb, ta / tb, how)]
     if len(fa) < 2 or len(fb) < 2:
         return []
     lo = max(min(e for e, _ in fa), min(e for e, _ in fb))
@@ -285,21 +312,31 @@ def equal_error_ratios(dae_pts, shoot_pts, n_levels: int = 3):
 
 
 # ====================================================================== the bench
-def run(outdir: Path, quick: bool = False) -> list[str]:
+def run(outdir: Path, quick: bool = False, s1_whole: tuple | None = None) -> list[str]:
+    """The side-by-side runs. ``s1_whole = (reference, dae_rows)``: the bench's S1 reference (t in [0, 10]) and
+    its DAE work-precision rows (err_V, wall_s, cpu_s, cells, rtol); with it the shooting also runs the whole S1,
+    through the snap-through, and is compared with those rows."""
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     rows = []
     if quick:
         T, n_out = 0.15, 4
-        dae_ref, dae_ladder = (200, 400, 1e-9), [(25, 1e-6), (50, 1e-6), (100, 1e-7), (200, 1e-8)]
+        dae_ref = (200, 400, 1e-9)
+        dae_ladder = [(25, 1e-4), (25, 1e-6), (50, 1e-4), (50, 1e-6), (100, 1e-5), (100, 1e-7), (200, 1e-8)]
         shoot_ladder = [(5, 1e-4), (7, 1e-5), (9, 1e-6)]
+        euler_ladder = [(9, 1e-7, 1e-2), (9, 1e-7, 3e-3)]
+        whole_ladder = [(9, 1e-5, "dopri", None)]
         s3_rtols, s3_cells, s3_ref_rtol = [1e-3, 1e-4, 1e-6], [25, 50, 100, 200, 400], 1e-9
     else:
         T, n_out = 0.3, 7
         dae_ref = (400, 800, 1e-10)
-        dae_ladder = [(25, 1e-6), (50, 1e-6), (100, 1e-7), (200, 1e-8), (400, 1e-9), (800, 1e-9)]
+        dae_ladder = [(25, 1e-4), (25, 1e-6), (50, 1e-4), (50, 1e-6), (100, 1e-5), (100, 1e-7), (200, 1e-6),
+                      (200, 1e-8), (400, 1e-9), (800, 1e-9)]
         shoot_ladder = [(5, 1e-4), (7, 1e-5), (9, 1e-6), (13, 1e-7), (17, 1e-8), (25, 1e-9)]
+        euler_ladder = [(9, 1e-7, 1e-2), (9, 1e-7, 3e-3), (9, 1e-8, 1e-3), (9, 1e-8, 3e-4)]
+        whole_ladder = [(9, 1e-5, "dopri", None), (13, 1e-6, "dopri", None), (17, 1e-7, "dopri", None),
+                        (25, 1e-8, "dopri", None), (17, 1e-7, "euler", 1e-2), (17, 1e-7, "euler", 3e-3)]
         s3_rtols, s3_cells, s3_ref_rtol = [1e-3, 1e-4, 1e-5, 1e-6, 1e-8], [25, 50, 100, 200, 400, 800, 1600, 3200], 1e-11
     t_out = np.linspace(0.0, T, n_out)
 
@@ -312,7 +349,7 @@ def run(outdir: Path, quick: bool = False) -> list[str]:
     def err_s1(V):
         return float(np.max(np.abs(V - V_ref) / np.abs(V_ref)))
 
-    s1 = {"dae": [], "shooting": []}
+    s1 = {"dae": [], "shooting": [], "euler": []}
     for n, rtol in dae_ladder:
         V, wall, cpu, work = s1_dae(n, rtol, t_out)
         rows.append({"scene": "S1", "method": "dae", "resolution": n, "rtol": rtol, "wall_s": wall, "cpu_s": cpu,
@@ -323,6 +360,28 @@ def run(outdir: Path, quick: bool = False) -> list[str]:
         rows.append({"scene": "S1", "method": "shooting", "resolution": m, "rtol": rtol, "wall_s": wall,
                      "cpu_s": cpu, "work": work, "err": err_s1(V)})
         s1["shooting"].append(rows[-1])
+    for m, rtol, dt in euler_ladder:
+        V, wall, cpu, work = s1_shoot(m, rtol, t_out, stepper="euler", dt=dt)
+        rows.append({"scene": "S1", "method": "euler", "resolution": m, "rtol": rtol, "dt": dt, "wall_s": wall,
+                     "cpu_s": cpu, "work": work, "err": err_s1(V)})
+        s1["euler"].append(rows[-1])
+
+    # ---------------- S1 whole (t in [0, 10], through the snap-through)
+    whole = {"dae": [], "shooting": [], "euler": []}
+    if s1_whole is not None:
+        ref_whole, dae_rows = s1_whole
+        for r in dae_rows:
+            if np.isfinite(r["err_V"]):
+                rows.append({"scene": "S1 whole", "method": "dae", "resolution": r["cells"], "rtol": r["rtol"],
+                             "wall_s": r["wall_s"], "cpu_s": r.get("cpu_s", np.nan), "work": r["steps"],
+                             "err": r["err_V"]})
+                whole["dae"].append(rows[-1])
+        for m, rtol, stepper, dt in whole_ladder:
+            err, wall, cpu, work = s1_whole_shoot(m, rtol, ref_whole, stepper, dt)
+            method = "euler" if stepper == "euler" else "shooting"
+            rows.append({"scene": "S1 whole", "method": method, "resolution": m, "rtol": rtol,
+                         "dt": dt if dt else np.nan, "wall_s": wall, "cpu_s": cpu, "work": work, "err": err})
+            whole[method].append(rows[-1])
 
     # ---------------- S3
     ref_folds = s3_shoot(s3_ref_rtol)[0]
@@ -346,37 +405,58 @@ def run(outdir: Path, quick: bool = False) -> list[str]:
     nf, nh = s3_cells[-1], s3_cells[-2]
     fd_rich = fd_folds[nf] + (fd_folds[nf] - fd_folds[nh]) / 3.0
 
+    fields = ["scene", "method", "resolution", "rtol", "dt", "wall_s", "cpu_s", "work", "err"]
     with open(out / "baseline.csv", "w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        wr = csv.DictWriter(fh, fieldnames=fields, restval="")
         wr.writeheader()
         wr.writerows(rows)
 
     # ---------------- report
     lines = [f"# Baseline: shooting from the pole (the paper's method) vs FD + IDA ({'quick' if quick else 'full'})", "",
+             "Methods: `dae` = the FD membrane + IDA (the project); `shooting` = shooting from the pole with the "
+             "dashpots on M nodes advanced by an adaptive Dormand-Prince 5(4) step (an improved paper's method); "
+             "`euler` = the same shooting with the paper's own time scheme (after eq. 2.18: a fixed time increment "
+             "dt, xi(t + dt) explicitly from the dashpot equations, then shape and gas-law pressure); "
+             "`fd` = the FD membrane's equilibria (S3 has no time).",
              f"S1 (fig. 9, pre-snap window t in [0, {T:g}], {n_out} outputs): error = max relative error of V(t); "
              f"reference = DAE Richardson from N = {n_half}, {n_fine} at rtol {rtol_ref:g}.",
+             "S1 whole (t in [0, 10], the bench's 101 outputs, through the snap-through): error = the bench's err_V "
+             "(outputs within 0.05 of the snap left out) against the bench's S1 reference; the DAE rows are the "
+             "bench's work-precision runs.",
              f"S3 (fig. 4, k = 1, phi = {S3_PHI}): error = max relative error of the first two pressure folds; "
              f"reference = shooting at rtol {s3_ref_rtol:g}: p_peak = {ref_folds[0]:.8f}, "
              f"p_valley = {ref_folds[1]:.8f}; FD Richardson (N = {nh}, {nf}) differs by "
              f"{np.max(np.abs(fd_rich - ref_folds) / ref_folds):.1e} (relative).", "",
-             "| scene | method | N or M | rtol | wall s | cpu s | work | rel. error |", "|---|---|---|---|---|---|---|---|"]
+             "| scene | method | N or M | rtol | dt | wall s | cpu s | work | rel. error |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        res = {"dae": f"N = {r['resolution']}", "fd": f"N = {r['resolution']}",
+        res = {"dae": f"N = {r['resolution']}", "fd": f"N = {r['resolution']}", "euler": f"M = {r['resolution']}",
                "shooting": f"M = {r['resolution']}" if r["resolution"] else "-"}[r["method"]]
         rt = "-" if not np.isfinite(r["rtol"]) else f"{r['rtol']:g}"
-        lines.append(f"| {r['scene']} | {r['method']} | {res} | {rt} | {r['wall_s']:.2f} | {r['cpu_s']:.2f} | "
+        dt = f"{r['dt']:g}" if np.isfinite(r.get("dt", np.nan)) else "-"
+        cpu = f"{r['cpu_s']:.2f}" if np.isfinite(r["cpu_s"]) else "-"
+        lines.append(f"| {r['scene']} | {r['method']} | {res} | {rt} | {dt} | {r['wall_s']:.2f} | {cpu} | "
                      f"{r['work']} | {r['err']:.2e} |")
-    lines += ["", "work: IDA steps (dae), Newton iterations (fd), shots = solve_ivp integrations (shooting).", "",
-              "## Time ratio at equal error (FD or DAE time / shooting time; > 1: shooting faster)", "",
-              "| scene | clock | rel. error | FD/DAE s | shooting s | ratio | how |", "|---|---|---|---|---|---|---|"]
-    for name, d in (("S1", s1), ("S3", s3)):
-        for clock in ("wall_s", "cpu_s"):
-            rat = equal_error_ratios([(r["err"], r[clock]) for r in d["dae"]],
-                                     [(r["err"], r[clock]) for r in d["shooting"]])
-            if not rat:
-                lines.append(f"| {name} | {clock[:-2]} | too few points | | | | |")
-            for err, ta, tb, q, how in rat:
-                lines.append(f"| {name} | {clock[:-2]} | {err:.1e} | {ta:.2f} | {tb:.2f} | {q:.2f} | {how} |")
+    lines += ["", "work: IDA steps (dae), Newton iterations (fd), shots = trajectory integrations (shooting, euler).",
+              "", "## Time ratio at equal error", "",
+              "ratio = FD or DAE time / shooting time (> 1: the shooting is faster); DAE speed-up = its inverse. "
+              "Fronts are interpolated log-log; outside a front's range its last segment is extrapolated (how).", "",
+              "| scene | against | clock | rel. error | FD/DAE s | shooting s | ratio | DAE speed-up | how |",
+              "|---|---|---|---|---|---|---|---|---|"]
+    for name, d in (("S1", s1), ("S1 whole", whole), ("S3", s3)):
+        for other in ("shooting", "euler"):
+            if not d.get(other):
+                continue
+            for clock in ("wall_s", "cpu_s"):
+                if not all(np.isfinite(r[clock]) for r in d["dae"]):
+                    continue
+                rat = equal_error_ratios([(r["err"], r[clock]) for r in d["dae"]],
+                                         [(r["err"], r[clock]) for r in d[other]])
+                if not rat:
+                    lines.append(f"| {name} | {other} | {clock[:-2]} | too few points | | | | | |")
+                for err, ta, tb, q, how in rat:
+                    lines.append(f"| {name} | {other} | {clock[:-2]} | {err:.1e} | {ta:.2f} | {tb:.2f} | {q:.3f} | "
+                                 f"{1 / q:.1f} | {how} |")
     if not quick:
         lines += snap_table()
     lines += ["", f"Total wall time {time.perf_counter() - t_start:.1f} s."]

@@ -78,23 +78,30 @@ def gent(e1, e2, mu, jlim):
 
     Returns W, (s1, s2) = dW/de, (h11, h12, h22) = d2W/de2 and g = 1 - I/J, all arrays of e1's shape.
     Where g <= 0 the values are NaN; callers decide whether that is an error (``check_admissible``)."""
-    a1 = np.exp(2.0 * e1)
-    a2 = np.exp(2.0 * e2)
-    c = np.exp(-2.0 * (e1 + e2))
-    inv = a1 + a2 + c - 3.0
-    g = 1.0 - inv / jlim
+    e1 = np.asarray(e1, dtype=float)
+    e2 = np.asarray(e2, dtype=float)
+    return _gent_squared(np.exp(2.0 * e1), np.exp(2.0 * e2), mu, jlim, True)
+
+
+def _gent_squared(a1, a2, mu, jlim, second: bool):
+    """``gent`` from the squared stretches a_i = exp(2 e_i) (the form response() has at hand: no log/exp
+    round trip for the equilibrium spring); ``second=False`` skips the second derivatives (returns None)."""
+    c = 1.0 / (a1 * a2)
+    g = 1.0 - (a1 + a2 + c - 3.0) / jlim
     with np.errstate(invalid="ignore", divide="ignore"):
-        gpos = np.where(g > 0.0, g, np.nan)
-        W = -0.5 * mu * jlim * np.log(gpos)
+        gpos = g if np.all(g > 0.0) else np.where(g > 0.0, g, np.nan)
+        r = mu / gpos
+        W = (-0.5 * mu * jlim) * np.log(gpos)
         d1 = a1 - c
         d2 = a2 - c
-        s1 = mu * d1 / gpos
-        s2 = mu * d2 / gpos
-        q = 2.0 * mu / (jlim * gpos * gpos)
-        h11 = 2.0 * mu * (a1 + c) / gpos + q * d1 * d1
-        h12 = 2.0 * mu * c / gpos + q * d1 * d2
-        h22 = 2.0 * mu * (a2 + c) / gpos + q * d2 * d2
-    return W, (s1, s2), (h11, h12, h22), g
+        s1 = r * d1
+        s2 = r * d2
+        h = None
+        if second:
+            q = (2.0 / jlim) * r / gpos
+            r2 = 2.0 * r
+            h = (r2 * (a1 + c) + q * d1 * d1, r2 * c + q * d1 * d2, r2 * (a2 + c) + q * d2 * d2)
+    return W, (s1, s2), h, g
 
 
 @dataclass(frozen=True)
@@ -115,39 +122,54 @@ class PointResponse:
     lock: np.ndarray
 
 
-def response(material: Material, l1, l2, zeta1=None, zeta2=None, phi: float = 0.0) -> PointResponse:
+def response(material: Material, l1, l2, zeta1=None, zeta2=None, phi: float = 0.0,
+             second: bool = True) -> PointResponse:
     """W_hat = W - (phi^2/2) l1^2 l2^2 and its derivatives (SPEC 1: paper 2.8-2.11).
 
-    ``zeta1, zeta2`` are the dashpot log-stretches, shape (n_branches, n_points) (None: all zero)."""
+    ``zeta1, zeta2`` are the dashpot log-stretches, shape (n_branches, n_points) (None: all zero).
+    ``second=False`` leaves out the second derivatives (``H`` and ``branch_h`` are None): residuals need
+    only stresses. Each spring is a Gent spring in its own log-strains e_i - zeta_i, evaluated from
+    the squared elastic stretches l_i^2 exp(-2 zeta_i)."""
     l1 = np.asarray(l1, dtype=float)
     l2 = np.asarray(l2, dtype=float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        e1 = np.log(np.where(l1 > 0, l1, np.nan))
-        e2 = np.log(np.where(l2 > 0, l2, np.nan))
+    L1, L2 = l1 * l1, l2 * l2
+    if not (np.all(l1 > 0) and np.all(l2 > 0)):
+        L1 = np.where(l1 > 0, L1, np.nan)
+        L2 = np.where(l2 > 0, L2, np.nan)
     nb = material.n_branches
-    if zeta1 is None:
-        zeta1 = np.zeros((nb,) + l1.shape)
-        zeta2 = np.zeros((nb,) + l1.shape)
-    # every spring is a Gent spring in its own log-strains; rows: W, s1, s2, h11, h12, h22
-    total = np.zeros((6,) + l1.shape)
-    per_branch = np.empty((nb, 5) + l1.shape)
-    lock = np.zeros_like(l1)
-    springs = [(e1, e2, material.k, material.jlim, None)] if material.k > 0.0 else []
-    springs += [(e1 - zeta1[b], e2 - zeta2[b], br.share, br.jlim, b) for b, br in enumerate(material.branches)]
+    shape = l1.shape
+    W, S1, S2, lock = np.zeros(shape), np.zeros(shape), np.zeros(shape), np.zeros(shape)
+    H = [np.zeros(shape) for _ in range(3)] if second else None
+    bs1, bs2 = np.empty((nb,) + shape), np.empty((nb,) + shape)
+    bh = [np.empty((nb,) + shape) for _ in range(3)] if second else None
+    springs = [(L1, L2, material.k, material.jlim, None)] if material.k > 0.0 else []
+    for b, br in enumerate(material.branches):
+        a1 = L1 if zeta1 is None else L1 * np.exp(-2.0 * zeta1[b])
+        a2 = L2 if zeta2 is None else L2 * np.exp(-2.0 * zeta2[b])
+        springs.append((a1, a2, br.share, br.jlim, b))
     for a1, a2, mu, jlim, b in springs:  # a handful of springs, never a loop over cells
-        w, (s1, s2), (h11, h12, h22), g = gent(a1, a2, mu, jlim)
-        rows = np.stack([w, s1, s2, h11, h12, h22])
-        total += rows
+        w, (s1, s2), h, g = _gent_squared(a1, a2, mu, jlim, second)
+        W += w
+        S1 += s1
+        S2 += s2
+        np.maximum(lock, 1.0 - g, out=lock)
         if b is not None:
-            per_branch[b] = rows[1:]
-        lock = np.maximum(lock, 1.0 - g)
+            bs1[b], bs2[b] = s1, s2
+        if second:
+            for i in range(3):
+                H[i] += h[i]
+                if b is not None:
+                    bh[i][b] = h[i]
     # ideal dielectric with the battery: -(phi^2/2) exp(2 e1 + 2 e2)
-    el = phi * phi * l1 * l1 * l2 * l2
-    W = total[0] - 0.5 * el
-    S1, S2 = total[1] - el, total[2] - el
-    H11, H12, H22 = total[3] - 2.0 * el, total[4] - 2.0 * el, total[5] - 2.0 * el
-    bs1, bs2, bh11, bh12, bh22 = (per_branch[:, i] for i in range(5))
-    return PointResponse(W, (S1, S2), (H11, H12, H22), (bs1, bs2), (bh11, bh12, bh22), lock)
+    el = (phi * phi) * (L1 * L2)
+    W -= 0.5 * el
+    S1 -= el
+    S2 -= el
+    if second:
+        for acc in H:
+            acc -= 2.0 * el
+        return PointResponse(W, (S1, S2), tuple(H), (bs1, bs2), tuple(bh), lock)
+    return PointResponse(W, (S1, S2), None, (bs1, bs2), None, lock)
 
 
 def check_admissible(l1, l2, resp: PointResponse) -> None:

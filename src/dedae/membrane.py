@@ -153,7 +153,7 @@ class Membrane:
     def cell_terms(self, q, zeta1=None, zeta2=None, phi: float = 0.0, hessian: bool = True) -> CellTerms:
         """Local energy derivatives of every cell (SPEC 2: the residual is the exact gradient)."""
         kin = self.kinematics(q)
-        resp = response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi)
+        resp = response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi, second=hessian)
         l1, l2 = kin.l1, kin.l2
         dl1, dl2, inv = self.stretch_derivatives(kin, self.dX, self.X_sum)
         S1, S2 = resp.S
@@ -167,15 +167,18 @@ class Membrane:
             W11 = (H11 - S1) / (l1 * l1)
             W12 = H12 / (l1 * l2)
             W22 = (H22 - S2) / (l2 * l2)
-            hess = (W11[:, None, None] * dl1[:, :, None] * dl1[:, None, :]
-                    + W12[:, None, None] * (dl1[:, :, None] * dl2[:, None, :] + dl2[:, :, None] * dl1[:, None, :])
-                    + W22[:, None, None] * dl2[:, :, None] * dl2[:, None, :])
+            # sum_ij W_ij dl_i dl_j^T as two outer products: dl1 (W11 dl1 + W12 dl2)^T + dl2 (W12 dl1 + W22 dl2)^T
+            r1 = W11[:, None] * dl1 + W12[:, None] * dl2
+            r2 = W12[:, None] * dl1 + W22[:, None] * dl2
+            hess = dl1[:, :, None] * r1[:, None, :] + dl2[:, :, None] * r2[:, None, :]
             # curvature of the segment length: D^T (I - n n^T) D / (L dX)
             nx = kin.dx / kin.length
             nz = kin.dz / kin.length
             c = W1 * inv
-            pxx, pxz, pzz = c * (1 - nx * nx), -c * nx * nz, c * (1 - nz * nz)
-            P = np.stack([np.stack([pxx, pxz], -1), np.stack([pxz, pzz], -1)], -2)
+            P = np.empty((len(c), 2, 2))
+            P[:, 0, 0] = c * (1 - nx * nx)
+            P[:, 0, 1] = P[:, 1, 0] = -c * nx * nz
+            P[:, 1, 1] = c * (1 - nz * nz)
             hess[:, 0:2, 0:2] += P
             hess[:, 2:4, 2:4] += P
             hess[:, 0:2, 2:4] -= P
@@ -186,7 +189,7 @@ class Membrane:
 
     def energy(self, q, zeta1=None, zeta2=None, phi: float = 0.0) -> float:
         kin = self.kinematics(q)
-        resp = response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi)
+        resp = response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi, second=False)
         return float(np.sum(self.weight * resp.W))
 
     # ---------------------------------------------------------------- assembly
@@ -230,7 +233,7 @@ class Membrane:
     def fields(self, q, zeta1=None, zeta2=None, phi: float = 0.0) -> dict:
         """Per-node and per-cell fields for output: x, z, l1, l2, sigma1, sigma2, true field, lock."""
         kin = self.kinematics(q)
-        return self.fields_of(kin, response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi), phi)
+        return self.fields_of(kin, response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi, second=False), phi)
 
     @staticmethod
     def fields_of(kin: "Kinematics", resp: PointResponse, phi: float) -> dict:

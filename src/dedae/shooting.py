@@ -671,15 +671,24 @@ def land(shooter: Shooter, gas: FixedAir, lam: float, p: float, dlam_rel: float 
 
 def run_transient(material: Material, p0: float, chamber_volume: float, phi: float, t_out, M: int = 17,
                   rtol: float = 1e-8, time_rtol: float | None = None, p_atm: float = 100.0,
-                  switch_steps: int = 3, snap: str = "land", h_min: float = 1e-6) -> TransientResult:
+                  switch_steps: int = 3, snap: str = "land", h_min: float = 1e-6, stepper: str = "dopri",
+                  dt: float | None = None) -> TransientResult:
     """Constant voltage phi switched on at t = 0+ with a fixed amount of air (paper figs. 9-11).
 
     Inflate at phi = 0, xi = 1 to p0 (the first branch); the gas line through (V0, p0); switch the voltage on
-    at frozen xi = 1 in ``switch_steps`` steps of phi; then advance zeta on M graded nodes by an adaptive
-    Dormand-Prince 5(4) method in t (tolerance ``time_rtol``, default 10 rtol), the shape re-shot (fixed air:
-    lam and p) at every stage. A step with a stage that has no equilibrium near the last one is rejected
-    like one that fails the error test; when such steps shrink below ``h_min`` the run is at a fold: with
-    ``snap="land"`` the state lands (``land``) and time stepping goes on from there, with ``"stop"`` it ends."""
+    at frozen xi = 1 in ``switch_steps`` steps of phi; then advance zeta on M graded nodes in t, the shape
+    re-shot (fixed air: lam and p) at every stage:
+    * ``stepper="dopri"``: an adaptive Dormand-Prince 5(4) method (tolerance ``time_rtol``, default 10 rtol);
+    * ``stepper="euler"``: the paper's scheme as it describes it (after eq. 2.18): a fixed "appropriate time
+      increment" ``dt``, xi(t + dt) from the dashpot equations at t (forward Euler), then the shape and the
+      gas-law pressure at t + dt. First order in dt.
+    A step with a stage that has no equilibrium near the last one is rejected like one that fails the error
+    test; when such steps shrink below ``h_min`` the run is at a fold: with ``snap="land"`` the state lands
+    (``land``) and time stepping goes on from there, with ``"stop"`` it ends."""
+    if stepper not in ("dopri", "euler"):
+        raise ValueError(f"stepper must be 'dopri' or 'euler', not {stepper!r}")
+    if stepper == "euler" and not (dt is not None and dt > 0):
+        raise ValueError("stepper 'euler' needs a time increment dt > 0")
     t0 = _time.perf_counter()
     t_out = np.asarray(t_out, dtype=float)
     t_end = float(t_out[-1])
@@ -742,27 +751,36 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
         out_z1.append(z1.copy())
         out_z2.append(z2.copy())
 
+    def advance(t, y, k1, hh):
+        """One step from (t, y) with slope k1: (y_new, stage slopes (last = at y_new), its equilibrium, error
+        norm relative to the tolerance; 0 for forward Euler, which has no error test)."""
+        if stepper == "euler":
+            k_new, e_new = rates(t + hh, y + hh * k1)
+            return y + hh * k1, [k1, k_new], e_new, 0.0
+        ks = [k1]
+        for i in range(1, 7):
+            yi = y + hh * sum(a * kk for a, kk in zip(_DP_A[i], ks))
+            ki, ei = rates(t + _DP_C[i] * hh, yi)
+            ks.append(ki)
+        # stage 7 is the new point (first same as last)
+        err_vec = hh * sum(c * kk for c, kk in zip(_DP_E, ks))
+        scale = 1e-3 * tol_t + tol_t * np.maximum(np.abs(y), np.abs(yi))
+        return yi, ks, ei, float(np.sqrt(np.mean((err_vec / scale) ** 2)))
+
     k1, e_cur = rates(t, y)
     k_out = 0
     while k_out < len(t_out) and t_out[k_out] <= 0.0:
         record(0.0, y, e_cur)
         k_out += 1
-    h = 1e-3 * max(t_end, 1e-3)
+    h0 = dt if stepper == "euler" else 1e-3 * max(t_end, 1e-3)
+    h = h0
     steps = rejected = 0
     status = "complete"
     while t < t_end * (1 - 1e-14):
         t_next = t_out[k_out] if k_out < len(t_out) else t_end
         hh = min(h, t_next - t)
         try:
-            ks = [k1]
-            for i in range(1, 7):
-                yi = y + hh * sum(a * kk for a, kk in zip(_DP_A[i], ks))
-                ki, ei = rates(t + _DP_C[i] * hh, yi)
-                ks.append(ki)
-            y_new, e_new = yi, ei  # stage 7 is the new point (first same as last)
-            err_vec = hh * sum(c * kk for c, kk in zip(_DP_E, ks))
-            scale = 1e-3 * tol_t + tol_t * np.maximum(np.abs(y), np.abs(y_new))
-            err = float(np.sqrt(np.mean((err_vec / scale) ** 2)))
+            y_new, ks, e_new, err = advance(t, y, k1, hh)
         except NoEquilibrium:
             rejected += 1
             if hh < h_min * max(1.0, t_end):
@@ -780,7 +798,7 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
                 snaps.append(Snap(t, e_cur.V, landed.V, e_cur.p, landed.p, e_cur.lam, landed.lam))
                 hist[:] = [(t, landed.lam, landed.p)]
                 k1, e_cur = rates(t, y)
-                h = 1e-3 * max(t_end, 1e-3)
+                h = h0
                 continue
             h = 0.25 * hh
             continue
@@ -796,7 +814,10 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
             t = float(t_out[k_out])
             record(t, y, e_cur)
             k_out += 1
-        h = hh * min(5.0, 0.9 * err ** -0.2) if err > 0 else 5.0 * hh
+        if stepper == "euler":
+            h = min(dt, 2.0 * h)  # back to the fixed increment after a fold search shortened it
+        else:
+            h = hh * min(5.0, 0.9 * err ** -0.2) if err > 0 else 5.0 * hh
     return TransientResult(np.array(out_t), np.array(out_V), np.array(out_p), np.array(out_l), nodes,
                            np.array(out_z1), np.array(out_z2), tuple(snaps), status,
                            _time.perf_counter() - t0, counters["rhs"], steps, rejected, sh.shots, V0)
