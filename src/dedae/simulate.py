@@ -419,6 +419,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
             return rec.result("interrupted", critical=_critical_from_history(rec))
         solver = _make_ida(scene, dae, eventsfn, jacfn)
         solver.init_step(t, y0, yp0)
+        last = (t, y0, yp0)  # the last point IDA returned: outputs between it and the next are interpolated
         restart = False
         first = True
         while not restart:
@@ -441,10 +442,11 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                 return rec.result(f"failed: IDA: {r.message} at t = {float(r.t):.6g}",
                                   critical=_critical_from_history(rec))
             if r.status == 0 and float(r.t) <= t:
-                continue  # after an interpolated output IDA first returns its current point again: no step
+                continue  # IDA returned its current point again (after a root return): no step
             rec.steps += 1
             t = float(r.t)
             y = np.array(r.y, dtype=float)
+            yp_now = np.array(r.yp, dtype=float)
             q, z1, z2 = (np.array(a) for a in dae.split(y))
             p = dae.pressure_of(t, y)
             rec.step_t.append(t)
@@ -461,21 +463,13 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                 t_out = float(outputs[k_out])
                 if t_out >= t - eps_t:
                     rec.store(t_out, q, z1, z2, p, voltage(t))
-                else:  # inside the last step: IDA's own interpolating polynomial, no step taken
-                    ri = solver.step(t_out, method="normal")
-                    for _ in range(3):  # a root just returned is reported once more before IDA interpolates
-                        if ri.status != 2 or abs(float(ri.t) - t_out) <= eps_t:
-                            break
-                        ri = solver.step(t_out, method="normal")
-                    if ri.status < 0 or abs(float(ri.t) - t_out) > eps_t:
-                        return rec.result(f"failed: IDA output at t = {t_out:.6g}: {ri.message}",
-                                          critical=_critical_from_history(rec))
-                    yi = np.array(ri.y, dtype=float)
-                    qi, a1, a2 = (np.array(a) for a in dae.split(yi))
+                else:  # inside the last step: cubic Hermite from the step's end points, no step taken
+                    # (IDA's own interpolation, step(t_out, 'normal'), also evaluates the event functions at
+                    # t_out: one indicator per output, 40% of S1's wall time at 101 outputs)
+                    qi, a1, a2 = (np.array(a) for a in dae.split(_hermite(last, (t, y, yp_now), t_out)))
                     # index 1: the shape and p are functions of the dashpot states; re-solve them at the
-                    # interpolated xi, so that a stored state is an equilibrium on the gas line. The smooth xi
-                    # interpolate far better than the shape: S1 at rtol 1e-3 has err_V 6e-5 (N = 200) with
-                    # this projection and 8e-4 with the interpolated shape
+                    # interpolated xi, so that a stored state is an equilibrium on the gas line (the smooth xi
+                    # interpolate far better than the shape)
                     qi = _newton_step(Frozen(mem, gas, voltage(t_out), a1, a2), qi)
                     rec.store(t_out, qi, a1, a2, float(gas.pressure(mem.volume(qi))), voltage(t_out))
                 k_out += 1
@@ -483,6 +477,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                     crit = _settled_critical(rec, voltage(t))
                     if crit is not None:
                         return rec.result("stopped: critical voltage reached", critical=crit)
+            last = (t, y, yp_now)
             if r.status != 2:
                 if t >= scene.t_end * (1 - 1e-14):
                     break
@@ -541,6 +536,17 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
         rec.njev += rec.seg_njev
         rec.seg_nfev = rec.seg_njev = 0
     return rec.result("complete", critical=_critical_from_history(rec) if voltage.kind != "constant" else None)
+
+
+def _hermite(a, b, t):
+    """Cubic Hermite interpolation at t between (t_a, y_a, y'_a) and (t_b, y_b, y'_b): fourth-order local
+    accuracy from the two points IDA returned around t."""
+    ta, ya, pa = a
+    tb, yb, pb = b
+    h = tb - ta
+    s = (t - ta) / h
+    return ((1 + 2 * s) * (1 - s) ** 2 * ya + s * (1 - s) ** 2 * h * pa
+            + s * s * (3 - 2 * s) * yb + s * s * (s - 1) * h * pb)
 
 
 def _newton_step(prob: Frozen, q):
