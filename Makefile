@@ -33,6 +33,7 @@ figures: $(STAMP)
 studies: $(STAMP)
 	$(BIN)/dedae sweep configs/study_fig12_fig15.yaml
 	$(BIN)/dedae sweep configs/study_ramp_wide.yaml
+	$(BIN)/dedae sweep configs/study_ramp_wide_p09.yaml
 
 bench: $(STAMP)
 	$(BIN)/dedae bench -o outputs/bench

@@ -231,6 +231,40 @@ def test_cli_sweep_runs_on_a_local_cluster_and_plots(tmp_path):
     assert (tmp_path / "r" / "critical_map.png").exists()
 
 
+@pytest.mark.parametrize("name, runs, limits", [("study_fig12_fig15", 4, 4), ("study_ramp_wide", 30, 6),
+                                                ("study_ramp_wide_p09", 39, 6)])
+def test_shipped_studies_expand_and_validate(name, runs, limits):
+    st = sweep.load_study(os.path.join(os.path.dirname(__file__), "..", "configs", f"{name}.yaml"))
+    assert sum(c.role == "run" for c in st.cases) == runs and sum(c.role != "run" for c in st.cases) == limits
+
+
+def test_from_a_long_time_stable_start_the_critical_voltage_is_monotone_between_its_limits(tmp_path, client):
+    """configs/study_ramp_wide_p09.yaml in miniature (16 cells, K over four decades, two chambers): inflated to
+    p0 = 0.9 < k x 1.909 (creep alone cannot pass the first pressure hump), every ramp snaps; the critical
+    voltage rises with K, falls with Vc, and lies between the long-time and short-time limits, nearer the
+    long-time one at K = 0.001 and the short-time one at K = 10."""
+    import yaml
+
+    study = yaml.safe_load(open(os.path.join(os.path.dirname(__file__), "..", "configs", "study_ramp_wide_p09.yaml")))
+    study["base"] = os.path.join(os.path.dirname(__file__), "..", "configs", study["base"])
+    study["set"]["numerics.cells"] = 16
+    study["vary"] = {"voltage.rate": [0.001, 0.1, 10.0], "air.chamber_volume": [275, 1000]}
+    study["folder"] = str(tmp_path / "p09")
+    st = sweep.load_study(study)
+    assert not sweep.execute(st, client=client).errors
+    rows = sweep.read_table(os.path.join(st.folder, "study.h5"))
+    runs = [r for r in rows if r["role"] == "run"]
+    assert len(runs) == 6 and all(r["critical_kind"] == "snap_through" for r in runs)
+    crit = {(r["voltage.rate"], r["air.chamber_volume"]): r for r in runs}
+    for vc in (275, 1000):
+        phis = [crit[(K, vc)]["critical_phi"] for K in (0.001, 0.1, 10.0)]
+        lo, hi = crit[(0.1, vc)]["long_limit_phi"], crit[(0.1, vc)]["short_limit_phi"]
+        assert lo < phis[0] < phis[1] < phis[2] < hi
+        assert phis[0] - lo < 0.1 * lo and hi - phis[2] < 0.02 * hi
+    for K in (0.001, 0.1, 10.0):
+        assert crit[(K, 1000)]["critical_phi"] < crit[(K, 275)]["critical_phi"]
+
+
 def test_unusable_study_folder_is_exit_2(tmp_path, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("a file where the study folder's parent should be")
