@@ -51,14 +51,6 @@ def run_archived(tmp_path, name, cfg: dict):
     return back, d
 
 
-def _xfail_if_landing_failed(res):
-    """Known limit (report, issue 7): the landing descent can exhaust its 10000 iterations on fine grids or
-    long jumps. The run then ends honestly ('failed: no landing found ...', exit 1, archive written)."""
-    if res.status.startswith("failed: no landing found"):
-        assert res.events[-1].kind == "landing_failed"
-        pytest.xfail(f"{res.name}: {res.status}")
-
-
 def snaps(res, stage=None):
     return [e for e in res.events if e.kind == "snap_through" and e.data.get("stage") == stage]
 
@@ -350,7 +342,6 @@ def test_finest_grid_1600_cells(tmp_path):
     for cells in (200, 1600):
         res, _ = run_archived(tmp_path, f"n{cells}", {**FIG9, "numerics": {"cells": cells},
                                                       "time": {"t_end": 0.4, "outputs": 3}})
-        _xfail_if_landing_failed(res)
         assert res.status == "complete"
         (e,) = snaps(res)
         t_snap[cells] = e.t
@@ -376,7 +367,6 @@ def test_load_driving_to_the_gent_lock_gives_the_event_not_nan(tmp_path, level):
     common = {"air": {"p0": 1.5, "control": "pressure"}, "voltage": {"program": "ramp", "rate": 1.0},
               "numerics": {"cells": pick(level, 16, 60)}, "time": {"t_end": 1.0, "outputs": 5}}
     stop, _ = run_archived(tmp_path, "lock", common)
-    _xfail_if_landing_failed(stop)
     assert stop.status == "stopped: gent_lock"
     assert [e.kind for e in stop.events][-1] == "gent_lock" and snaps(stop)
     lock = _max_lock(stop)

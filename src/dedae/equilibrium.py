@@ -337,6 +337,7 @@ class Frozen:
         tau = 0.0
         m = mem.mass
         polished = False
+        best_res, best_it = np.inf, 0
         for it in range(max_iter):
             g, K, u, gamma, p, V, ct = self.terms(q)
             if V > V_max:
@@ -344,6 +345,10 @@ class Frozen:
             res = self.scaled_residual(g)
             if res < tol:
                 return q, it
+            if res < 0.5 * best_res:
+                best_res, best_it = res, it
+            elif it - best_it > 50 and res < 1e3 * tol:
+                return q, it  # balanced to the residual's roundoff floor, no progress for 50 iterations
             if not polished and gamma > 0 and res < 1e-4 * max(1.0, float(np.max(np.abs(ct.resp.S)))):
                 # near a minimum held by the gas (K indefinite, K + gamma u u^T not) the damped steps
                 # below converge only linearly and can stall at G's roundoff (S1 at N = 400): finish by
@@ -371,8 +376,12 @@ class Frozen:
                 if gamma > 0:
                     w = sla.cho_solve_banded((cb, False), u, check_finite=False)
                     y = y - w * (gamma * (u @ y) / (1.0 + gamma * (u @ w)))
-                if tau == 0.0 and np.max(np.abs(y)) < 1e-12 * max(1.0, np.max(np.abs(q))):
-                    return q, it  # a Newton step at roundoff level on a positive-definite Hessian
+                if tau == 0.0 and (np.max(np.abs(y)) < 1e-12 * max(1.0, np.max(np.abs(q)))
+                                   or abs(float(g @ y)) < 1e-20 * max(1.0, abs(G))):
+                    # a Newton step on a positive-definite Hessian at roundoff level, or one whose predicted
+                    # decrease of G is 1e-4 of G's own rounding: the residual's floor on a fine grid (N = 613:
+                    # 6e-10) is above tol, and the steps after this one only random-walk on G's roundoff
+                    return q, it
                 trial = q + y
                 Gt = self.potential(trial)
                 # near convergence G's change drowns in roundoff: then judge by the residual instead
