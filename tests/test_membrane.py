@@ -93,9 +93,16 @@ def test_banded_storage_matches_the_sparse_matrix():
     ct = mem.cell_terms(_shape(grid), z1, z2, 0.1)
     A = mem.sparse(ct.hess).toarray()
     ab = mem.banded_upper(ct.hess)
-    n = mem.n
     for off in range(4):
         np.testing.assert_allclose(ab[3 - off, off:], np.diag(A, off), rtol=1e-14, atol=1e-14)
+    # the bordered Newton matrix from its fixed pattern is [[H, c], [r^T, d]]
+    rng = np.random.default_rng(3)
+    c, r = rng.normal(size=mem.n), rng.normal(size=mem.n)
+    B = mem.bordered_csc(ct.hess, c, r, 0.7).toarray()
+    np.testing.assert_allclose(B[:-1, :-1], A, rtol=1e-14, atol=1e-14)
+    np.testing.assert_array_equal(B[:-1, -1], c)
+    np.testing.assert_array_equal(B[-1, :-1], r)
+    assert B[-1, -1] == 0.7
 
 
 def test_flat_membrane_energy_closed_form():

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dgbsv as _dgbsv
 
@@ -97,13 +96,8 @@ class Frozen:
         """[[K, -u], [gamma u^T, 1]]: the Newton matrix with the pressure as an extra unknown
         (nonsingular exactly when K + gamma u u^T is). ``last_row``/``corner`` replace the gas row, as the
         arclength condition of a continuation does."""
-        mem = self.membrane
-        n = mem.n
-        rows = np.concatenate([mem.h_rows, np.arange(n), np.full(n, n), [n]])
-        cols = np.concatenate([mem.h_cols, np.full(n, n), np.arange(n), [n]])
         border = gamma * u if last_row is None else last_row
-        vals = np.concatenate([mem.hessian_values(K_local), -u, border, [corner]])
-        return sp.csc_matrix((vals, (rows, cols)), shape=(n + 1, n + 1))
+        return self.membrane.bordered_csc(K_local, -u, border, corner)
 
     def indicator(self, K_local, u, gamma, warm: IndicatorWarmStart | None = None) -> float:
         """Smallest eigenvalue of M^-1/2 (K + gamma u u^T) M^-1/2 (SPEC 1: the snap-through indicator).

@@ -104,6 +104,16 @@ class Membrane:
         self._csc_scale = d[self.h_rows] * d[self.h_cols]
         self.identity_perm = np.arange(self.n)
         self._csc_buffer = None
+        # CSC pattern of the bordered (n+1) x (n+1) Newton matrix [[K, c], [r^T, d]] with its scatter map
+        n = self.n
+        b_rows = np.concatenate([self.h_rows, np.arange(n), np.full(n, n), [n]])
+        b_cols = np.concatenate([self.h_cols, np.full(n, n), np.arange(n), [n]])
+        bpat = sp.csc_matrix((np.ones(len(b_rows)), (b_rows, b_cols)), shape=(n + 1, n + 1))
+        bpat.sum_duplicates()
+        bpat.sort_indices()
+        blook = sp.csc_matrix((np.arange(bpat.nnz, dtype=float) + 1, bpat.indices, bpat.indptr), shape=bpat.shape)
+        self._bord_map = (np.asarray(blook[b_rows, b_cols]).ravel() - 1).astype(np.int64)
+        self._bord_indices, self._bord_indptr, self._bord_nnz = bpat.indices, bpat.indptr, bpat.nnz
 
     # ---------------------------------------------------------------- kinematics and volume
     def kinematics(self, q: np.ndarray) -> Kinematics:
@@ -207,6 +217,13 @@ class Membrane:
             vals = np.concatenate([vals, extra_diag])
             return sp.csc_matrix((vals, (r, np.concatenate([self.h_cols, np.arange(self.n)]))), shape=(self.n, self.n))
         return sp.csc_matrix((vals, (self.h_rows, self.h_cols)), shape=(self.n, self.n))
+
+    def bordered_csc(self, local: np.ndarray, column: np.ndarray, row: np.ndarray, corner: float) -> sp.csc_matrix:
+        """[[H, column], [row^T, corner]] as CSC from the local Hessian blocks (a fixed pattern and scatter map:
+        no COO conversion per Newton step)."""
+        vals = np.concatenate([self.hessian_values(local), column, row, [corner]])
+        data = np.bincount(self._bord_map, weights=vals, minlength=self._bord_nnz)
+        return sp.csc_matrix((data, self._bord_indices, self._bord_indptr), shape=(self.n + 1, self.n + 1))
 
     def scaled_csc(self, local: np.ndarray, shift: float = 0.0, reuse: bool = False) -> sp.csc_matrix:
         """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).
