@@ -395,7 +395,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         solver_ns, scale_ns_, asks, prof = [25], [100, 200, 400], [], (50, 1e-5)
     else:
         ref_ns, ref_rtol = {"S1": (200, 400, 800), "S2": (200, 400, 800), "S3": (100, 200, 400)}, 1e-9
-        ladder_, rtols_, s3_ladder = [25, 50, 100, 150, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
+        ladder_, rtols_, s3_ladder = [25, 50, 100, 160, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
             [25, 50, 100, 200]
         solver_ns, scale_ns_, asks, prof = [25, 50], [100, 200, 400, 800, 1600], [1e-3, 1e-5], (155, 1e-5)
     ladder = list(ladder) if ladder else ladder_
