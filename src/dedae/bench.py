@@ -279,15 +279,20 @@ def work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
     return rows
 
 
-def solver_comparison(ns, log=print) -> list[tuple]:
-    """sparse, band and dense at equal settings on S1 (band and dense need an N x N template: small N)."""
-    out = []
-    for n in ns:
-        m = {k: measure(scene("S1", n, 1e-6, linear_solver=k)) for k in ("sparse", "band", "dense")}
-        out.append((n, m["sparse"]["wall_s"], m["band"]["wall_s"], m["dense"]["wall_s"],
-                    max(float(np.max(np.abs(m[k]["V"] - m["sparse"]["V"]))) for k in ("band", "dense"))))
-        log(f"  solvers N={n}: sparse {out[-1][1]:.2f} s, band {out[-1][2]:.2f} s, dense {out[-1][3]:.2f} s")
-    return out
+def solver_work_precision(ref, ns, rtols, log=print) -> list[dict]:
+    """S1's work-precision for the band and dense linear solvers (sparse: the main ladder). scikit-sundae 1.2
+    takes their Jacobian as an N x N array, and the gas-law row and column make the band full: O(N^2) memory and
+    O(N^3) factorisations, hence the shorter ladder."""
+    rows = []
+    for solver in ("band", "dense"):
+        for n in ns:
+            for rtol in rtols:
+                m = measure(scene("S1", n, rtol, linear_solver=solver))
+                rows.append({"scene": "S1", "cells": n, "rtol": rtol, "solver": solver, "wall_s": m["wall_s"],
+                             "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"],
+                             **errors("S1", m, ref), "status": m["status"]})
+                log(f"  S1 {solver} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, err_V {rows[-1]['err_V']:.2e}")
+    return rows
 
 
 def _callback_costs(n: int, repeat: int = 20) -> dict:
@@ -392,12 +397,13 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     if quick:
         ref_ns, ref_rtol = {"S1": (50, 100, 200), "S2": (50, 100, 200), "S3": (50, 100, 200)}, 1e-8
         ladder_, rtols_, s3_ladder = [25, 50, 100], [1e-4, 1e-6], [25, 50]
-        solver_ns, scale_ns_, asks, prof = [25], [100, 200, 400], [], (50, 1e-5)
+        solver_ns, solver_rtols, scale_ns_, asks, prof = [25], [1e-4], [100, 200, 400], [], (50, 1e-5)
     else:
         ref_ns, ref_rtol = {"S1": (200, 400, 800), "S2": (200, 400, 800), "S3": (100, 200, 400)}, 1e-9
         ladder_, rtols_, s3_ladder = [25, 50, 100, 160, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
             [25, 50, 100, 200]
-        solver_ns, scale_ns_, asks, prof = [25, 50], [100, 200, 400, 800, 1600], [1e-3, 1e-5], (155, 1e-5)
+        solver_ns, solver_rtols = [25, 50, 100, 200, 400], [1e-3, 1e-6]
+        scale_ns_, asks, prof = [100, 200, 400, 800, 1600], [1e-3, 1e-5], (155, 1e-5)
     ladder = list(ladder) if ladder else ladder_
     rtols = list(rtols) if rtols else rtols_
     scale_ns = list(scale_ns) if scale_ns else scale_ns_
@@ -405,7 +411,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     rows = []
     for s in scenes:
         rows += work_precision(s, refs[s], s3_ladder if s == "S3" else ladder, rtols, log)
-    solver_rows = solver_comparison(solver_ns, log) if "S1" in scenes else []
+    solver_rows = solver_work_precision(refs["S1"], solver_ns, solver_rtols, log) if "S1" in scenes else []
     scale_rows = scaling(scale_ns, log)
     prof_row = profile(*prof)
     acc_rows = []
@@ -427,7 +433,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     with open(out / "work_precision.csv", "w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         wr.writeheader()
-        wr.writerows(rows)
+        wr.writerows(rows + solver_rows)
     text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick)
     if base_lines:
         text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
@@ -482,10 +488,20 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
                 L.append(f"Fastest run with err_V <= 1e-4: N = {b['cells']}, rtol = {b['rtol']:g}: {b['wall_s']:.2f} s "
                          f"(err_V {b['err_V']:.2e}).")
     if solver_rows:
-        L += ["", "## Linear solver (S1, rtol 1e-6)", "",
-              "| N | sparse s | band s | dense s | band/sparse | dense/sparse | max abs(dV) to sparse |",
-              "|---|---|---|---|---|---|---|"]
-        L += [f"| {n} | {a:.2f} | {b:.2f} | {c:.2f} | {b / a:.2f} | {c / a:.2f} | {d:.1e} |" for n, a, b, c, d in solver_rows]
+        sparse = {(r["cells"], r["rtol"]): r for r in rows if r["scene"] == "S1" and r["solver"] == "sparse"}
+        L += ["", "## Work-precision S1 by linear solver", "",
+              "band and dense take the Jacobian as an N x N array in scikit-sundae 1.2 (the gas row makes the band "
+              "full); sparse is the default.", "",
+              "| N | rtol | sparse s | band s | dense s | band/sparse | dense/sparse | err V sparse | err V band | "
+              "err V dense |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for n, rtol in sorted({(r["cells"], r["rtol"]) for r in solver_rows}):
+            b = next(r for r in solver_rows if r["solver"] == "band" and (r["cells"], r["rtol"]) == (n, rtol))
+            d = next(r for r in solver_rows if r["solver"] == "dense" and (r["cells"], r["rtol"]) == (n, rtol))
+            sp_ = sparse.get((n, rtol))
+            ws = sp_["wall_s"] if sp_ else float("nan")
+            L.append(f"| {n} | {rtol:g} | {_fmt(ws, '.2f')} | {b['wall_s']:.2f} | {d['wall_s']:.2f} | "
+                     f"{_fmt(b['wall_s'] / ws, '.2f')} | {_fmt(d['wall_s'] / ws, '.2f')} | "
+                     f"{_fmt(sp_['err_V'] if sp_ else None)} | {_fmt(b['err_V'])} | {_fmt(d['err_V'])} |")
     L += ["", "## Scaling (S1, t in [0, 0.25], rtol 1e-6)", "",
           "| N | steps | res. | Jac. | events | ms/step | ratio to linear | residual ms | Jacobian ms | event ms | "
           "event ms (exact eig.) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
