@@ -226,3 +226,20 @@ def test_outputs_interpolated_right_after_an_event_return():
     assert [e.kind for e in r.events][:1] == ["hoop_compression"]
     assert np.all(np.diff(r.t) >= 0) and np.all(np.isfinite(r.scalars["V"]))
     assert r.critical["kind"] == "steepest_growth" and 0.09 < r.critical["phi"] < 0.11
+
+
+def test_output_interpolant_is_exact_for_cubics_and_matches_a_step_to_its_order():
+    """simulate._hermite, used for outputs between IDA's returned points: exact on cubic polynomials (end values
+    and slopes), and on exp(t) its error shrinks as h^4."""
+    from dedae.simulate import _hermite
+
+    c = np.array([0.3, -1.2, 0.7, 2.0])  # y = c0 + c1 t + c2 t^2 + c3 t^3, two components
+    f = lambda t: np.array([np.polyval(c[::-1], t), np.polyval(2 * c[::-1], t)])
+    df = lambda t: np.array([np.polyval(np.polyder(c[::-1]), t), np.polyval(np.polyder(2 * c[::-1]), t)])
+    for t in (0.31, 0.5, 0.97):
+        np.testing.assert_allclose(_hermite((0.2, f(0.2), df(0.2)), (1.1, f(1.1), df(1.1)), t), f(t), rtol=1e-13)
+    errs = []
+    for h in (0.1, 0.05):
+        mid = _hermite((0.0, np.exp(0.0), np.exp(0.0)), (h, np.exp(h), np.exp(h)), h / 2)
+        errs.append(abs(mid - np.exp(h / 2)))
+    assert errs[0] / errs[1] == pytest.approx(16.0, rel=0.1)
