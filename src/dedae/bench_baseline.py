@@ -9,6 +9,11 @@ front). The bench reports; it asserts nothing.
   at the output times. Reference: the DAE's Richardson extrapolation in N (two finest grids, tight rtol);
   the tightest shooting point is reported against it as a cross-check of the reference itself.
   Work includes the inflation to p0 and the voltage switch-on for both methods.
+* S1 whole (t in [0, 10], the bench's reference and its 101 outputs, through the snap-through): the shooting
+  against the DAE rows of the bench's work-precision study, with the bench's own error measure (bench.errors).
+* Each S1 comparison runs the shooting in two forms: with the paper's own time scheme (``stepper="euler"``: a
+  fixed time increment, xi advanced explicitly, the paper after its eq. 2.18) and with an adaptive
+  Dormand-Prince step (``stepper="dopri"``, an improvement on the paper's method).
 * S3 (fig. 4: hyperelastic k = 1, phi = 0.17, the p-V curve under pressure control). The task: the pressures
   of the curve's first two pressure folds (the first peak and the first valley of p), found by both methods
   with the same algorithm: equilibria at prescribed pole stretch lam along a scan, then Brent's bounded
