@@ -322,29 +322,26 @@ def test_long_relaxation_ends_at_the_long_time_equilibrium(tmp_path, level):
 FIG9 = {"voltage": {"phi": 0.12}, "air": {"chamber_volume": 275.0}}
 
 
+def _fig9_snap_time(tmp_path, cells, t_end, lyapunov=True):
+    """The fig. 9 scene on ``cells`` cells: complete, one snap-through (and G never rising); its time."""
+    res, _ = run_archived(tmp_path, f"n{cells}", {**FIG9, "numerics": {"cells": cells},
+                                                  "time": {"t_end": t_end, "outputs": 3}})
+    assert res.status == "complete"
+    if lyapunov:
+        assert_lyapunov(res)
+    (e,) = snaps(res)
+    return e.t
+
+
 def test_coarsest_grid_still_snaps_where_a_finer_one_does(tmp_path):
     """N = 10: the fig. 9 scene (phi = 0.12, Vc = 275) snaps at the time a finer grid gives, within 2 %."""
-    t_snap = {}
-    for cells in (10, 16):
-        res, _ = run_archived(tmp_path, f"n{cells}", {**FIG9, "numerics": {"cells": cells},
-                                                      "time": {"t_end": 0.5, "outputs": 3}})
-        assert res.status == "complete"
-        assert_lyapunov(res)
-        (e,) = snaps(res)
-        t_snap[cells] = e.t
-    assert t_snap[10] == pytest.approx(t_snap[16], rel=0.02)
+    assert _fig9_snap_time(tmp_path, 10, 0.5) == pytest.approx(_fig9_snap_time(tmp_path, 16, 0.5), rel=0.02)
 
 
 @pytest.mark.hard
 def test_finest_grid_1600_cells(tmp_path):
     """N = 1600 (graded): the same snap as N = 200 (space error ~ N^-2), an honest end, finite fields."""
-    t_snap = {}
-    for cells in (200, 1600):
-        res, _ = run_archived(tmp_path, f"n{cells}", {**FIG9, "numerics": {"cells": cells},
-                                                      "time": {"t_end": 0.4, "outputs": 3}})
-        assert res.status == "complete"
-        (e,) = snaps(res)
-        t_snap[cells] = e.t
+    t_snap = {cells: _fig9_snap_time(tmp_path, cells, 0.4, lyapunov=False) for cells in (200, 1600)}
     assert t_snap[1600] == pytest.approx(t_snap[200], rel=2e-3)
 
 

@@ -18,6 +18,7 @@ import signal
 import subprocess
 import sys
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pytest
@@ -51,6 +52,17 @@ def _spawn(folder, out, extra_env=None, preexec=None):
     return subprocess.Popen([sys.executable, "-m", "dedae", "run", "live.yaml", "-o", str(out), "--quiet",
                              "--set", FLUSH], cwd=folder, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             preexec_fn=preexec)
+
+
+@contextmanager
+def _reaped(proc):
+    """The child never outlives the test: killed and waited for if it is still running when the block ends."""
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 def _wait_for(path, proc, timeout=60.0):
@@ -88,17 +100,12 @@ def _assert_complete(ref, path):
 def _signal_at_random_moment(tmp_path, ref, sig, rng):
     (tmp_path / "live.yaml").write_text(LIVE)
     out = tmp_path / "live.h5"
-    proc = _spawn(tmp_path, out)
-    try:
+    with _reaped(_spawn(tmp_path, out)) as proc:
         _wait_for(out, proc)
         time.sleep(rng.uniform(0.0, 1.5))
         n_seen = len(archive.info(out)["samples"]["t"]) if proc.poll() is None else 0
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     err = err.decode()
     assert "Traceback" not in err
     if archive.info(out)["status"] == "complete":
@@ -159,15 +166,10 @@ def test_output_folder_removed_during_the_run(tmp_path, reference):
     folder = tmp_path / "out"
     folder.mkdir()
     out = folder / "live.h5"
-    proc = _spawn(tmp_path, out)
-    try:
+    with _reaped(_spawn(tmp_path, out)) as proc:
         _wait_for(out, proc)
         shutil.rmtree(folder)
         _, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     err = err.decode()
     assert proc.returncode == 1, err
     assert "Traceback" not in err
@@ -211,8 +213,8 @@ def test_file_size_limit_like_a_full_disk(tmp_path):
     """A real OS-level write failure (RLIMIT_FSIZE: every write past 8 kB fails, as on a full disk)."""
     (tmp_path / "live.yaml").write_text(TINY)
     out = tmp_path / "tiny.h5"
-    proc = _spawn(tmp_path, out, preexec=_limit_file_size)
-    _, err = proc.communicate(timeout=120)
+    with _reaped(_spawn(tmp_path, out, preexec=_limit_file_size)) as proc:
+        _, err = proc.communicate(timeout=120)
     err = err.decode()
     assert proc.returncode == 1, err
     assert "Traceback" not in err
