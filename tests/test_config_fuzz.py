@@ -110,10 +110,22 @@ def mutations(draw):
     return cfg, {"material.branches", "material.k"}
 
 
+def _as_yaml_reads(key: str) -> str:
+    """The key as the config's YAML reader sees it (1e-6 and 0E0 are floats there)."""
+    from dedae.config import ConfigError, parse_yaml
+
+    try:
+        return str(parse_yaml(key))
+    except ConfigError:
+        return key
+
+
 def _named(err_key: str, allowed_keys: set) -> bool:
     if err_key[:1] in "'\"":  # an odd key is shown quoted (repr)
         err_key = ast.literal_eval(err_key)
     if err_key in allowed_keys:  # e.g. a key that is itself '['
+        return True
+    if err_key in {_as_yaml_reads(k) for k in allowed_keys}:  # a key written 0E0 reaches the config as 0.0
         return True
     base = re.sub(r"\[\d+\].*$", "", err_key)  # voltage.table[2] and material.branches[0].share name their list
     return any(base == k or base.startswith(k + ".") for k in allowed_keys)

@@ -235,12 +235,12 @@ def _check_num(opt, v, lo=None, hi=None, lo_open=False, allowed=""):
 
 
 def cmd_equilibria(args) -> int:
-    from dedae.config import DEFAULTS, MAX_CELLS
+    from dedae.config import DEFAULTS, MAX_CELLS, PHI_ALLOWED, PHI_MAX
 
     k = DEFAULTS["material"]["k"] if args.k is None else args.k
     jlim = DEFAULTS["material"]["jlim"] if args.jlim is None else args.jlim
     cells = DEFAULTS["numerics"]["cells"] if args.cells is None else args.cells
-    _check_num("--phi", args.phi, 0, 10, allowed="a number in [0, 10]")
+    _check_num("--phi", args.phi, 0, PHI_MAX, allowed=PHI_ALLOWED)
     _check_num("--p", args.p, 0, lo_open=True, allowed="a number > 0")
     _check_num("--k", k, 0, 1, allowed="a number in [0, 1]")
     _check_num("--jlim", jlim, 3, lo_open=True, allowed="a number > 3")
@@ -291,13 +291,13 @@ def cmd_sweep(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", f"{args.workers} is not a worker count", "an integer >= 1")
     study = sweep.load_study(args.study, list(args.set or []), folder=args.output)
-    check_output_dir(os.path.join(study.folder, "cases"), "folder" if not args.output else "-o")
-    if args.list:
+    if args.list:  # computes and creates nothing
         for c in study.cases:
             state = sweep.case_status(c.archive) or "pending"
             params = ", ".join(f"{k}={v}" for k, v in c.params.items())
             print(f"{c.key}  {c.role:<11s}  {state:<40.40s}  {params}")
         return EXIT_OK
+    check_output_dir(os.path.join(study.folder, "cases"), "folder" if not args.output else "-o")
     show = not args.quiet
 
     def progress(done, total, failed, running, elapsed):

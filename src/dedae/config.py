@@ -241,23 +241,27 @@ def _given(raw, schema=DEFAULTS, prefix="") -> list[str]:
     return out
 
 
-def _read_file(p: Path) -> dict:
+def _read_file(p: Path, kind: str = "config", mapping: str = "a YAML mapping of config keys") -> dict:
+    """A YAML file's top-level mapping; every way it can be unusable is one ConfigError naming the file.
+    ``kind`` and ``mapping`` word the allowed value (a config file, a study file, ...)."""
     key = str(p)
+    allowed = f"a readable YAML {kind} file"
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(key, "no such file", "a readable YAML config file") from None
+        raise ConfigError(key, "no such file", allowed) from None
     except IsADirectoryError:
-        raise ConfigError(key, "is a directory", "a readable YAML config file") from None
+        raise ConfigError(key, "is a directory", allowed) from None
     except UnicodeDecodeError:
-        raise ConfigError(key, "not UTF-8 text", "a readable YAML config file") from None
+        raise ConfigError(key, "not UTF-8 text", allowed) from None
     except OSError as e:
-        raise ConfigError(key, f"cannot read ({e.strerror or e})", "a readable YAML config file") from None
+        raise ConfigError(key, f"cannot read ({e.strerror or e})", allowed) from None
     raw = parse_yaml(text, key)
     if raw is None:
-        raise ConfigError(key, "empty config file", "a YAML mapping of config keys (e.g. 'voltage: {phi: 0.12}')")
+        example = " (e.g. 'voltage: {phi: 0.12}')" if kind == "config" else ""
+        raise ConfigError(key, f"empty {kind} file", mapping + example)
     if not isinstance(raw, dict):
-        raise ConfigError(key, f"top level is a {_tname(raw)}, not a mapping", "a YAML mapping of config keys")
+        raise ConfigError(key, f"top level is a {_tname(raw)}, not a mapping", mapping)
     return raw
 
 
@@ -597,7 +601,7 @@ def _consistency(d: dict) -> None:
                           "quasistatic path has not", "branches with jlim = material.jlim, or analysis transient")
     if volt["program"] == "table" and volt["table"] is None:
         raise ConfigError("voltage.table", "missing, but voltage.program is 'table'",
-                          "a list of [t, phi] pairs with strictly increasing t >= 0 and phi >= 0")
+                          f"a list of [t, phi] pairs with strictly increasing t >= 0 and 0 <= phi <= {PHI_MAX:g}")
     outs = time["outputs"]
     if isinstance(outs, list) and outs[-1] > time["t_end"] * (1 + 1e-12):
         raise ConfigError("time.outputs", f"time {outs[-1]!r} is after time.t_end = {time['t_end']!r}",

@@ -37,7 +37,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from dedae.config import Config, ConfigError, dump_yaml, load_config, parse_yaml  # noqa: F401
+from dedae.config import Config, ConfigError, _read_file, dump_yaml, load_config
 
 STUDY_KEYS = ("name", "base", "set", "vary", "zip", "limits", "folder")
 FINAL_PREFIXES = ("complete", "stopped", "failed")
@@ -162,6 +162,11 @@ def case_hash(config_data: dict) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
+#: the keys _limit_config sets itself: a limit case does not vary with them (its row leaves them empty)
+LIMIT_SETS = ("analysis", "curve.limit", "voltage.program", "voltage.rate", "voltage.phi_end", "time.t_end",
+              "time.outputs", "events.critical")
+
+
 def _limit_config(run: Config, limit: str) -> dict:
     """The quasi-static path of a ramp case's scene in the short- (xi = 1) or long-time (xi = l) limit."""
     d = copy.deepcopy(run.data)
@@ -183,15 +188,7 @@ def load_study(path_or_mapping, overrides: Iterable = (), folder: str | None = N
     ``overrides`` ("key=value" strings or (key, value) pairs) apply to the base scene of every case."""
     if isinstance(path_or_mapping, (str, os.PathLike)):
         p = Path(path_or_mapping)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise ConfigError("study", f"file '{p}' not found", "a readable YAML study file") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise ConfigError("study", f"cannot read '{p}' ({e.__class__.__name__})", "a readable UTF-8 YAML file") from None
-        raw = parse_yaml(text, str(p))
-        if raw is None:
-            raise ConfigError("study", f"'{p}' is empty", "a YAML mapping with base and vary")
+        raw = _read_file(p, "study", "a YAML mapping with base and vary")
         stem, root, source = p.stem, p.parent, str(p)
     else:
         raw, stem, root, source = copy.deepcopy(dict(path_or_mapping)), "study", Path("."), None
@@ -237,8 +234,10 @@ def load_study(path_or_mapping, overrides: Iterable = (), folder: str | None = N
         try:
             cfg = load_config(base_cfg, list(params.items()))
             if (cfg.get("voltage.program") == "ramp" and cfg.get("voltage.phi_end") is not None
-                    and "time.t_end" not in varied):
-                cfg = load_config(cfg, [("time.t_end", float(cfg.get("voltage.phi_end")) / float(cfg.get("voltage.rate")))])
+                    and "time.t_end" not in varied):  # a ramp case ends where its voltage does
+                t_end = float(cfg.get("voltage.phi_end")) / float(cfg.get("voltage.rate"))
+                if t_end != cfg.get("time.t_end"):
+                    cfg = load_config(cfg, [("time.t_end", t_end)])
         except ConfigError as e:
             where = ", ".join(f"{k}={v}" for k, v in params.items())
             raise ConfigError(e.key, f"{e.problem} (in the case {where})", e.allowed) from None
@@ -266,7 +265,7 @@ def load_study(path_or_mapping, overrides: Iterable = (), folder: str | None = N
         if lk in seen:
             continue
         seen.add(lk)
-        cases.append(_case(lk, role, {k: v for k, v in params.items() if k != "voltage.rate"}, d, folder, name))
+        cases.append(_case(lk, role, {k: v for k, v in params.items() if k not in LIMIT_SETS}, d, folder, name))
     shown = dict(raw)
     if overrides:
         shown["overrides"] = [o if isinstance(o, str) else f"{o[0]}={o[1]}" for o in overrides]
@@ -296,10 +295,11 @@ def case_status(path: str) -> str | None:
 def is_done(path: str, retry_failed: bool = False) -> bool:
     """A case is done when its archive holds a final status (complete, stopped, or failed unless retried)."""
     status = case_status(path)
-    if status is None:
-        return False
-    ok = ("complete", "stopped") if retry_failed else FINAL_PREFIXES
-    return status.startswith(ok)
+    return status is not None and _is_final(status, retry_failed)
+
+
+def _is_final(status: str, retry_failed: bool) -> bool:
+    return status.startswith(("complete", "stopped") if retry_failed else FINAL_PREFIXES)
 
 
 def run_case(config_data: dict, path: str, provenance: dict) -> dict:
@@ -314,6 +314,16 @@ def run_case(config_data: dict, path: str, provenance: dict) -> dict:
     except Exception as e:  # a failing case is a row of the table, not the end of the study
         text = " ".join(f"{type(e).__name__}: {e}".split())[:300]
         return {"status": f"error: {text}", "wall_s": time.perf_counter() - t0}
+
+
+def _finished_row(path: str) -> dict | None:
+    """row_of an archive on disk, or None when it is missing or unreadable (then the case runs again)."""
+    if not os.path.exists(path):
+        return None
+    try:
+        return row_of(path)
+    except Exception:
+        return None
 
 
 def row_of(path: str) -> dict:
@@ -345,12 +355,15 @@ def row_of(path: str) -> dict:
 def table(study: Study, rows: dict) -> list[dict]:
     """One dict per case (runs first), with the varied keys as columns and each run's two limits filled in."""
     out = []
+    # a key a case does not vary with (a limit's voltage.rate) is empty: NaN in a numeric column
+    empty = {k: math.nan if all(isinstance(c.params[k], (int, float)) for c in study.cases if k in c.params) else ""
+             for k in study.varied}
     for c in study.cases:
         r = {name: ("" if kind == "s" else (0 if kind == "i" else math.nan)) for name, kind, _ in COLUMNS}
         r.update(case=c.key, role=c.role, status="pending")
         r.update({k: v for k, v in rows.get(c.key, {}).items() if v is not None})
         for k in study.varied:
-            r[k] = c.params.get(k, math.nan if k == "voltage.rate" else "")
+            r[k] = c.params.get(k, empty[k])
         out.append(r)
     by_key = {r["case"]: r for r in out}
     for c, r in zip(study.cases, out):
@@ -444,20 +457,22 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
     rows: dict[str, dict] = {}
     todo, skipped = [], []
     for c in study.cases:
-        if not force and is_done(c.archive, retry_failed):
-            try:
-                rows[c.key] = {**row_of(c.archive), "skipped": 1}
-                skipped.append(c.key)
-                continue
-            except Exception:
-                pass
-        todo.append(c)
+        row = None if force else _finished_row(c.archive)
+        if row is not None and _is_final(row["status"], retry_failed):
+            rows[c.key] = {**row, "skipped": 1}
+            skipped.append(c.key)
+        else:
+            todo.append(c)
     out = Outcome(rows=[], skipped=skipped)
     meta = {"cases": len(study.cases), "runs": len(study.runs())}
 
+    stale = False  # a row arrived that the written table lacks
+
     def flush():
+        nonlocal stale
         out.rows = table(study, rows)
         write_table(study, out.rows, {**meta, "wall_s": time.perf_counter() - t0})
+        stale = False
 
     flush()
     if not todo:
@@ -494,6 +509,7 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
             if str(row.get("status", "")).startswith("error"):
                 out.errors.append(c.key)
             rows[c.key] = row
+            stale = True
             out.computed.append(c.key)
             done += 1
             flush()
@@ -506,7 +522,8 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
             fut.cancel()
     finally:
         try:
-            flush()
+            if stale:
+                flush()
         finally:
             if own_client is not None:  # a client and cluster we made; a given client is the caller's
                 own_client.close()
