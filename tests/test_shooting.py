@@ -31,6 +31,28 @@ def test_springs_restate_the_material_law():
     assert np.allclose(got, l1, rtol=1e-12)
 
 
+def test_scalar_right_hand_side_is_the_springs_law():
+    """Shooter.rhs_factory (the scalar hot path, a restatement of the Gent law) against Springs and invert_l1:
+    at points of a non-uniform dashpot field, l1 from T / X and the shape equations' right-hand sides."""
+    mat = Material(k=0.3, jlim=200.0, branches=(Branch(0.4, 150.0, 1.0), Branch(0.3, 270.0, 4.0)))
+    nodes = np.linspace(0.0, 1.0, 6)
+    z1 = np.stack([0.2 * np.cos(nodes), 0.1 + 0.05 * nodes ** 2])
+    z2 = np.stack([0.1 - 0.1 * nodes ** 2, 0.05 * np.cos(2 * nodes)])
+    shooter = sh.Shooter(mat, 0.11, sh.DashpotField(nodes, z1, z2), rtol=1e-10)
+    springs = shooter.springs
+    for X, x, th, T, p in ((0.3, 0.5, 0.4, 0.35, 1.2), (0.8, 0.95, 0.9, 1.1, 0.7)):
+        y = np.array([x, -0.1, th, T, 2.0])  # K = 1 trajectory: (x, z, theta, T, V)
+        out = shooter.rhs_factory([p])(X, y)
+        l2 = x / X
+        r1, r2 = springs.ratios(*shooter.field.at(np.array([X])))
+        l1, S1, S2 = sh.invert_l1(springs, np.array([T / X]), np.array([l2]), r1, r2, 0.11, np.array([l2]))
+        l1, S2 = float(l1[0]), float(S2[0])
+        np.testing.assert_allclose(out[0], l1 * np.cos(th), rtol=1e-9)
+        np.testing.assert_allclose(out[2], (p * x * l1 - S2 * np.sin(th) / l2) / T, rtol=1e-9)
+        np.testing.assert_allclose(out[3], S2 * np.cos(th) / l2, rtol=1e-9)
+        np.testing.assert_allclose(out[4], np.pi * x * x * l1 * np.sin(th), rtol=1e-9)
+
+
 def _smooth_field(X):
     """A frozen, non-uniform dashpot field, even at the pole with xi1 = xi2 there (as relaxation makes it)."""
     return 0.15 * np.cos(0.5 * np.pi * X), 0.15 - 0.2 * X * X

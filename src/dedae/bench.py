@@ -75,18 +75,13 @@ def scene(name: str, cells: int | None = None, rtol: float | None = None, accura
     return scene_from(load_config(CONFIGS[name], sets))
 
 
-def s1(cells: int, rtol: float, linear_solver: str = "sparse") -> Scene:
-    """Scene S1 (kept for scripts written against the first bench)."""
-    return scene("S1", cells, rtol, linear_solver=linear_solver)
-
-
 # ============================================================================ measuring one run
 def measure(sc: Scene) -> dict:
     """Run a transient scene and extract what users read: V and pole stretch at the output times, the first
     snap-through (time, phi, jump in V) and, for ramps, the critical voltage; IDA statistics."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = run_transient(sc)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     out_t = np.asarray(sc.outputs, dtype=float)
     keep = np.isin(np.round(res.t, 12), np.round(out_t, 12))
     t = res.t[keep]
@@ -96,7 +91,7 @@ def measure(sc: Scene) -> dict:
     pole = res.scalars["pole_stretch"][keep][first]
     snaps = [e for e in res.events if e.kind == "snap_through"]
     crit = res.critical or {}
-    m = {"wall_s": wall, "steps": res.solver.steps, "nfev": res.solver.residual_evals,
+    m = {"wall_s": wall, "cpu_s": cpu, "steps": res.solver.steps, "nfev": res.solver.residual_evals,
          "njev": res.solver.jacobian_evals, "nevents": res.solver.extra.get("event_evals", 0),
          "t": t, "V": V, "pole": pole, "status": res.status,
          "snap_t": snaps[0].t if snaps else np.nan,
@@ -273,7 +268,7 @@ def work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
             m = measure(scene(name, n, rtol))
             e = errors(name, m, ref)
             rows.append({"scene": name, "cells": n, "rtol": rtol, "solver": "sparse", "wall_s": m["wall_s"],
-                         "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"], **e,
+                         "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"], **e,
                          "status": m["status"]})
             log(f"  {name} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, {m['steps']} steps, err_V {e['err_V']:.2e}")
     return rows
@@ -289,7 +284,7 @@ def solver_work_precision(ref, ns, rtols, log=print) -> list[dict]:
             for rtol in rtols:
                 m = measure(scene("S1", n, rtol, linear_solver=solver))
                 rows.append({"scene": "S1", "cells": n, "rtol": rtol, "solver": solver, "wall_s": m["wall_s"],
-                             "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"],
+                             "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"],
                              **errors("S1", m, ref), "status": m["status"]})
                 log(f"  S1 {solver} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, err_V {rows[-1]['err_V']:.2e}")
     return rows
@@ -428,7 +423,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
                                         s1_whole=(refs["S1"], s1_rows) if "S1" in scenes else None)
     total = time.perf_counter() - t_start
 
-    fields = ["scene", "cells", "rtol", "solver", "wall_s", "steps", "nfev", "njev", "nevents", "err_V", "err_pole",
+    fields = ["scene", "cells", "rtol", "solver", "wall_s", "cpu_s", "steps", "nfev", "njev", "nevents", "err_V", "err_pole",
               "err_event", "err_jump", "err_event_read", "status"]
     with open(out / "work_precision.csv", "w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")

@@ -9,7 +9,7 @@ front). The bench reports; it asserts nothing.
   at the output times. Reference: the DAE's Richardson extrapolation in N (two finest grids, tight rtol);
   the tightest shooting point is reported against it as a cross-check of the reference itself.
   Work includes the inflation to p0 and the voltage switch-on for both methods.
-* S1 whole (t in [0, 10], the bench's reference and its 101 outputs, through the snap-through): the shooting
+* S1 whole (t in [0, 10], the bench's reference and its outputs, through the snap-through): the shooting
   against the DAE rows of the bench's work-precision study, with the bench's own error measure (bench.errors).
 * Each S1 comparison runs the shooting in two forms: with the paper's own time scheme (``stepper="euler"``: a
   fixed time increment, xi advanced explicitly, the paper after its eq. 2.18) and with an adaptive
@@ -32,21 +32,25 @@ import argparse
 import csv
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import scipy.sparse.linalg as spla
 from scipy.optimize import minimize_scalar
 
+from dedae import bench
 from dedae import shooting as sh
 from dedae.equilibrium import Frozen, NoConvergence
 from dedae.grid import Grid
-from dedae.loading import Pressure, VoltageProgram
+from dedae.loading import Pressure
 from dedae.material import InadmissibleState, Material
 from dedae.membrane import Membrane
-from dedae.simulate import Scene, run_transient
+from dedae.simulate import run_transient
 
-S1_PHI, S1_VC, S1_P0 = 0.12, 275.0, 1.9
+_S1 = bench.CONFIGS["S1"]
+S1_PHI, S1_VC, S1_P0 = _S1["voltage"]["phi"], _S1["air"]["chamber_volume"], _S1["air"]["p0"]
+S1_MATERIAL = Material.paper(_S1["material"]["k"], _S1["material"]["jlim"])
 S3_PHI = 0.17
 S3_SCAN = np.linspace(1.1, 5.7, 13)  # pole stretches: the first peak (lam ~ 2.1) and valley (lam ~ 4.9) inside
 
@@ -59,9 +63,7 @@ def _timed(fn):
 
 # ====================================================================== S1
 def s1_dae(cells: int, rtol: float, t_out):
-    sc = Scene(name="S1", grid=Grid.graded(cells), chamber_volume=S1_VC, p0=S1_P0,
-               voltage=VoltageProgram("constant", phi=S1_PHI), t_end=float(t_out[-1]), outputs=tuple(t_out),
-               rtol=rtol, atol=rtol * 1e-2)
+    sc = replace(bench.scene("S1", cells, rtol), t_end=float(t_out[-1]), outputs=tuple(t_out))
     res, wall, cpu = _timed(lambda: run_transient(sc))
     keep = np.isin(np.round(res.t, 12), np.round(t_out, 12))
     t = res.t[keep][::-1]
@@ -73,12 +75,17 @@ def s1_dae(cells: int, rtol: float, t_out):
     return V, wall, cpu, res.solver.steps
 
 
+def _shoot_s1(M: int, rtol: float, t_out, stepper: str, dt: float | None):
+    res, wall, cpu = _timed(lambda: sh.run_transient(S1_MATERIAL, S1_P0, S1_VC, S1_PHI, t_out, M=M, rtol=rtol,
+                                                     stepper=stepper, dt=dt))
+    if res.status != "complete" or len(res.V) != len(t_out):
+        raise RuntimeError(f"shooting S1 run M = {M} ({stepper}): {res.status}")
+    return res, wall, cpu
+
+
 def s1_shoot(M: int, rtol: float, t_out, stepper: str = "dopri", dt: float | None = None):
     """The shooting transient on S1: V after the switch-on at the output times, wall and cpu seconds, shots."""
-    res, wall, cpu = _timed(lambda: sh.run_transient(Material.paper(0.5), S1_P0, S1_VC, S1_PHI, t_out, M=M,
-                                                     rtol=rtol, stepper=stepper, dt=dt))
-    if res.status != "complete":
-        raise RuntimeError(f"shooting S1 run M = {M} ({stepper}): {res.status}")
+    res, wall, cpu = _shoot_s1(M, rtol, t_out, stepper, dt)
     return res.V, wall, cpu, res.shots
 
 
@@ -86,13 +93,7 @@ def s1_whole_shoot(M: int, rtol: float, ref: dict, stepper: str = "dopri", dt: f
     """The shooting on the whole S1 (t in [0, 10], the outputs of the bench's reference, through the snap):
     the bench's V(t) error (outputs within AWAY of the snap left out), wall s, cpu s, shots.
     t = 0 compares the state before the switch-on, as the DAE's first stored output does."""
-    from dedae import bench  # the reference and its error measure (bench imports this module lazily)
-
-    t_out = np.asarray(ref["t"], dtype=float)
-    res, wall, cpu = _timed(lambda: sh.run_transient(Material.paper(0.5), S1_P0, S1_VC, S1_PHI, t_out, M=M,
-                                                     rtol=rtol, stepper=stepper, dt=dt))
-    if res.status != "complete" or len(res.V) != len(t_out):
-        raise RuntimeError(f"shooting whole S1 run M = {M} ({stepper}): {res.status}")
+    res, wall, cpu = _shoot_s1(M, rtol, np.asarray(ref["t"], dtype=float), stepper, dt)
     V = res.V.copy()
     V[0] = res.V0
     snap = res.snaps[0] if res.snaps else None
@@ -230,16 +231,14 @@ def snap_table(t_end: float = 0.33) -> list[str]:
     """S1 through the snap-through: fold time, V before/after the jump and V(t_end) for both methods."""
     rows = []
     for n in (100, 200, 400):
-        sc = Scene(name="S1", grid=Grid.graded(n), chamber_volume=S1_VC, p0=S1_P0,
-                   voltage=VoltageProgram("constant", phi=S1_PHI), t_end=t_end, outputs=(0.0, t_end),
-                   rtol=1e-8, atol=1e-10)
+        sc = replace(bench.scene("S1", n, 1e-8), t_end=t_end, outputs=(0.0, t_end))
         res, wall, cpu = _timed(lambda: run_transient(sc))
         e = [e for e in res.events if e.kind == "snap_through"]
         if not e:
             continue
         rows.append((f"DAE N = {n}", e[0].t, e[0].data["V_before"], e[0].data["V_after"], res.scalars["V"][-1], wall))
     for m in (9, 13):
-        res, wall, cpu = _timed(lambda: sh.run_transient(Material.paper(0.5), S1_P0, S1_VC, S1_PHI,
+        res, wall, cpu = _timed(lambda: sh.run_transient(S1_MATERIAL, S1_P0, S1_VC, S1_PHI,
                                                          np.array([0.0, t_end]), M=m, rtol=1e-7))
         if not res.snaps or res.status != "complete":
             rows.append((f"shooting M = {m}: {res.status}", np.nan, np.nan, np.nan, np.nan, wall))
@@ -349,7 +348,7 @@ def run(outdir: Path, quick: bool = False, s1_whole: tuple | None = None) -> lis
     n_half, n_fine, rtol_ref = dae_ref
     Vh = s1_dae(n_half, rtol_ref, t_out)[0]
     Vf = s1_dae(n_fine, rtol_ref, t_out)[0]
-    V_ref = Vf + (Vf - Vh) / 3.0  # second order in N (SPEC 2; tests/test_shooting.py checks the order)
+    V_ref = bench._richardson(Vh, Vf)  # second order in N (SPEC 2; tests/test_shooting.py checks the order)
 
     def err_s1(V):
         return float(np.max(np.abs(V - V_ref) / np.abs(V_ref)))
@@ -408,7 +407,7 @@ def run(outdir: Path, quick: bool = False, s1_whole: tuple | None = None) -> lis
                      "cpu_s": cpu, "work": work, "err": err_s3(f)})
         s3["shooting"].append(rows[-1])
     nf, nh = s3_cells[-1], s3_cells[-2]
-    fd_rich = fd_folds[nf] + (fd_folds[nf] - fd_folds[nh]) / 3.0
+    fd_rich = bench._richardson(fd_folds[nh], fd_folds[nf])
 
     fields = ["scene", "method", "resolution", "rtol", "dt", "wall_s", "cpu_s", "work", "err"]
     with open(out / "baseline.csv", "w", newline="") as fh:
@@ -425,8 +424,9 @@ def run(outdir: Path, quick: bool = False, s1_whole: tuple | None = None) -> lis
              "`fd` = the FD membrane's equilibria (S3 has no time).",
              f"S1 (fig. 9, pre-snap window t in [0, {T:g}], {n_out} outputs): error = max relative error of V(t); "
              f"reference = DAE Richardson from N = {n_half}, {n_fine} at rtol {rtol_ref:g}.",
-             "S1 whole (t in [0, 10], the bench's 101 outputs, through the snap-through): error = the bench's err_V "
-             "(outputs within 0.05 of the snap left out) against the bench's S1 reference; the DAE rows are the "
+             f"S1 whole (t in [0, {_S1['time']['t_end']:g}], the bench's {_S1['time']['outputs']} outputs, through the "
+             f"snap-through): error = the bench's err_V (outputs within {bench.AWAY['S1']:g} of the snap left out) "
+             "against the bench's S1 reference; the DAE rows are the "
              "bench's work-precision runs.",
              f"S3 (fig. 4, k = 1, phi = {S3_PHI}): error = max relative error of the first two pressure folds; "
              f"reference = shooting at rtol {s3_ref_rtol:g}: p_peak = {ref_folds[0]:.8f}, "

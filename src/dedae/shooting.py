@@ -58,6 +58,7 @@ from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 from scipy.optimize import minimize_scalar
 
+from dedae.grid import Grid
 from dedae.loading import FixedAir
 from dedae.material import Material, dashpot_rates, response
 
@@ -87,8 +88,8 @@ class DashpotField:
         self._cl = sp.c.tolist()
 
     @classmethod
-    def zero(cls, material: Material, nodes=None):
-        nodes = np.linspace(0.0, 1.0, 5) if nodes is None else nodes
+    def zero(cls, material: Material):
+        nodes = np.linspace(0.0, 1.0, 5)
         z = np.zeros((material.n_branches, len(nodes)))
         return cls(nodes, z, z)
 
@@ -113,8 +114,6 @@ class DashpotField:
         d = (Xa - self._x[i])[:, None]
         c = self._c[:, i, :]
         v = ((c[0] * d + c[1]) * d + c[2]) * d + c[3]  # (n, 2 nb)
-        if np.ndim(X) == 0:
-            return v[0, : self.nb], v[0, self.nb:]
         return v[:, : self.nb].T, v[:, self.nb:].T
 
 
@@ -241,7 +240,7 @@ class Shooter:
         A shot needs the right-hand side a few hundred times for a handful of trajectories; numpy's per-call
         overhead on such tiny vectors costs ~10x the arithmetic, so the hot path (the l1 inversion and the
         shape equations) loops over the trajectories with scalars. It is the law of ``Springs.stress``
-        (tests/test_shooting.py checks both against material.response)."""
+        (tests/test_shooting.py checks the two against each other and Springs against material.response)."""
         K = len(p)
         ps = [float(v) for v in p]
         phi2 = self.phi * self.phi
@@ -368,10 +367,7 @@ class Shooter:
         # inside the start interval use the series (the pole itself: l1 = l2 = lam)
         x = np.where(pole, lam * X, x)
         l2 = np.where(X > 0, x / np.where(X > 0, X, 1.0), lam)
-        if self.material.n_branches:
-            r1, r2 = self.springs.ratios(*self.field.at(X))
-        else:
-            r1, r2 = self.springs.ratios((), ())
+        r1, r2 = self._ratios(X)
         w = np.where(X > 0, T / np.where(X > 0, X, 1.0), 0.0)
         lam_arr = np.full_like(X, lam)
         S1p, _, _ = self.springs.stress(lam_arr, lam_arr, r1, r2, self.phi)
@@ -482,11 +478,6 @@ def pressure_at_stretch(shooter: Shooter, lam: float, p_guess: float, **kw) -> E
 def stretch_at_pressure(shooter: Shooter, p: float, lam_guess: float, **kw) -> Equilibrium:
     """Pressure control: lam from x(1) = 1 at given p (the root nearest lam_guess)."""
     return _newton(shooter, lam_guess, p, "lam", **kw)
-
-
-def at_volume(shooter: Shooter, V: float, lam_guess: float, p_guess: float, **kw) -> Equilibrium:
-    """Volume control: (lam, p) from x(1) = 1 and V = V* (no folds in V on the curves of interest)."""
-    return _newton(shooter, lam_guess, p_guess, "lam,p", extra=lambda Vs, P: (Vs - V) / max(1.0, V), **kw)
 
 
 def fixed_air(shooter: Shooter, gas: FixedAir, lam_guess: float, p_guess: float, **kw) -> Equilibrium:
@@ -620,12 +611,9 @@ class TransientResult:
     V0: float
 
 
-def graded_nodes(M: int, grading: float = 1.5) -> np.ndarray:
-    """M nodes in [0, 1], denser at the pole (the same smooth map as Grid.graded)."""
-    s = np.linspace(0.0, 1.0, M)
-    X = np.expm1(grading * s) / np.expm1(grading)
-    X[0], X[-1] = 0.0, 1.0
-    return X
+def graded_nodes(M: int) -> np.ndarray:
+    """M nodes in [0, 1], denser at the pole: the FD membrane's default graded grid (Grid.graded)."""
+    return Grid.graded(M - 1).nodes.copy()
 
 
 # Dormand-Prince 5(4) (the RK45 pair), first same as last
@@ -648,10 +636,8 @@ def land(shooter: Shooter, gas: FixedAir, lam: float, p: float, dlam_rel: float 
     g = (p + p_atm)(V + Vc) - C is < 0 just past the fold (the fixed-air solution is lost there). Scan lam
     upwards from the last equilibrium until g turns positive again, then refine the root by Newton in (lam, p)
     from the interpolated bracket: the first fixed-air equilibrium beyond the fold."""
-    C = gas.content
-
-    def g_of(eq):
-        return (eq.p + gas.p_atm) * (eq.V + gas.chamber_volume) - C
+    def g_of(eq):  # < 0 where the gas pushes less than the membrane needs (same root as the gas law)
+        return eq.p - float(gas.pressure(eq.V))
 
     prev = pressure_at_stretch(shooter, lam * (1 + dlam_rel), p)
     gp = g_of(prev)
