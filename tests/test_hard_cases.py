@@ -515,3 +515,17 @@ def test_a_failed_landing_still_marks_where_stability_was_lost(tmp_path, monkeyp
     assert ev.kind == "landing_failed"
     assert res.critical["kind"] == "snap_through" and res.critical["phi"] == pytest.approx(ev.phi)
     assert res.critical["landing"].startswith("not found")
+
+
+@pytest.mark.hard
+def test_paper_fig12_fast_ramp_ends_at_slack_not_as_a_solver_failure(tmp_path):
+    """configs/fig12_ramp_K1_vc525.yaml (80 cells): after its snap at phi = 0.1246 the balloon loses meridional
+    tension near t = 0.1845, where IDA stalls just before the slack event's zero (min sigma1 ~ 6e-7). That is
+    the slack event (simulate.SLACK_EDGE), not a failure; the critical voltage is the snap's."""
+    import os
+
+    cfg = load_config(os.path.join(os.path.dirname(__file__), "..", "configs", "fig12_ramp_K1_vc525.yaml"))
+    res = api.run(cfg)
+    assert res.status.startswith("stopped: slack"), res.status
+    assert res.events[-1].kind == "slack" and 0.18 < res.events[-1].t < 0.19
+    assert res.critical["kind"] == "snap_through" and res.critical["phi"] == pytest.approx(0.1246, abs=5e-4)

@@ -152,7 +152,9 @@ def land(problem: Frozen, q_fold, V_max: float = 1e3, max_iter: int = 10000) -> 
     smaller volume when the voltage falls (snap-back). Without a clear gradient: towards larger volume."""
     g, K, u, gamma, p, V, ct = problem.terms(q_fold)
     mode = problem.soft_mode(K, u, gamma)
-    if (mode @ g > 0) if not problem.balanced(g, ct, 1e-9) else (mode @ u < 0):
+    # downhill along -g; on a balanced state (no clear gradient) towards larger volume (+u)
+    uphill = (mode @ g > 0) if not problem.balanced(g, ct, 1e-9) else (mode @ u < 0)
+    if uphill:
         mode = -mode
     scale = 0.02 * max(1.0, np.sqrt(np.mean(q_fold ** 2))) / max(1e-300, np.sqrt(np.mean(mode ** 2)))
     q, _ = problem.descend(q_fold, push=scale * mode, V_max=V_max, max_iter=max_iter)

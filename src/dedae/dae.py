@@ -21,7 +21,7 @@ import scipy.sparse as sp
 
 from dedae.loading import FixedAir, VoltageProgram
 from dedae.material import dashpot_rates
-from dedae.membrane import Membrane
+from dedae.membrane import Membrane, csc_scatter
 
 
 @dataclass(frozen=True)
@@ -143,13 +143,8 @@ class BalloonDAE:
         rows = np.concatenate(rows).astype(np.int64)
         cols = np.concatenate(cols).astype(np.int64)
         N = L.size
-        pattern = sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=(N, N))
-        pattern.sum_duplicates()
-        pattern.sort_indices()
+        pattern, self._map, _ = csc_scatter(rows, cols, (N, N))  # triplet k -> position in the CSC data
         self.sparsity = pattern
-        # scatter map: triplet k -> position in CSC data
-        lookup = sp.csc_matrix((np.arange(pattern.nnz, dtype=float) + 1, pattern.indices, pattern.indptr), shape=(N, N))
-        self._map = (np.asarray(lookup[rows, cols]).ravel() - 1).astype(np.int64)
         self._rows, self._cols = rows, cols
         self.nnz = pattern.nnz
         # lower/upper bandwidth if the state were handed to a band solver (pressure row makes it full)

@@ -23,6 +23,14 @@ class NoConvergence(RuntimeError):
     pass
 
 
+class Runaway(NoConvergence):
+    """A descent whose volume passed its V_max: no stable state below it (the run's runaway)."""
+
+
+#: _inverse_iteration's answer when its shift is certified but it did not converge within max_iter
+SLOW = "slow"
+
+
 @dataclass
 class IndicatorWarmStart:
     """The last smallest eigenpair of a trajectory (mutable, one per run): the warm start of
@@ -114,22 +122,29 @@ class Frozen:
             if lam is not None:
                 warm.fast += 1
                 return lam
-        lam = self.indicator_exact(K_local, u, gamma)
+        lam, vec = self._exact_pair(K_local, u, gamma)
         warm.exact += 1
-        # seed the eigenvector: shifted just below the known eigenvalue, inverse iteration converges at once
-        shift = lam - 1e-3 * max(abs(lam), 1e-6)
-        seeded = self._inverse_iteration(K_local, u, gamma, shift, np.ones(self.membrane.n), lam)
-        if seeded is not None and abs(seeded[0] - lam) <= 1e-8 * max(1.0, abs(lam)):
-            warm.value, warm.vector = lam, seeded[1]
+        if vec is not None:
+            warm.value, warm.vector = lam, vec
         else:
             warm.reset()
         return lam
+
+    def _exact_pair(self, K_local, u, gamma):
+        """The exact smallest eigenvalue and its unit eigenvector of M^-1/2 (K + gamma u u^T) M^-1/2 (None if
+        inverse iteration shifted just below the value does not confirm it to 1e-8)."""
+        lam = self.indicator_exact(K_local, u, gamma)
+        shift = lam - 1e-3 * max(abs(lam), 1e-6)
+        found = self._inverse_iteration(K_local, u, gamma, shift, np.ones(self.membrane.n), lam)
+        if isinstance(found, tuple) and abs(found[0] - lam) <= 1e-8 * max(1.0, abs(lam)):
+            return lam, found[1]
+        return lam, None
 
     def _shifted(self, K_local, shift):
         """M^-1/2 K M^-1/2 - shift (CSC) and its no-pivot LU: the LDL^T factorisation, whose pivots
         give the inertia (Sylvester), and whose solves give the inverse iteration."""
         mem = self.membrane
-        B = mem.scaled_csc(K_local, shift, reuse=True)
+        B = mem.scaled_csc(K_local, shift)
         lu = spla.splu(B, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         if not np.array_equal(lu.perm_r, mem.identity_perm):  # a pivot was exchanged: no inertia
             raise np.linalg.LinAlgError("pivoting in the shifted factorisation")
@@ -139,7 +154,8 @@ class Frozen:
         """Smallest eigenpair of A = M^-1/2 (K + gamma u u^T) M^-1/2 by inverse iteration with a shift
         certified below it: A - shift is positive definite (Haynsworth inertia of the bordered matrix:
         neg(A - s) = neg(B) - 1 + [1 + gamma u^T B^-1 u > 0], B = K - s, gamma > 0), so the iteration
-        converges to the smallest eigenvalue and to no other. Returns (value, unit vector) or None."""
+        converges to the smallest eigenvalue and to no other. Returns (value, unit vector); None when the
+        shift is not certified, SLOW when it is but max_iter iterations did not converge."""
         mem = self.membrane
         d = 1.0 / np.sqrt(mem.mass)
         try:
@@ -166,7 +182,6 @@ class Frozen:
             return y - w * (gamma * float(ut @ y) / s) if gamma > 0.0 else y  # Sherman-Morrison
 
         x = v0 / np.linalg.norm(v0)
-        theta = guess
         scale = max(abs(guess), 1.0)
         for _ in range(max_iter):
             x = solve(x)
@@ -177,17 +192,20 @@ class Frozen:
             # |theta - lambda_1| <= r^2 / gap: r = 1e-5 |theta| is ~1e-10 relative for gaps O(|theta|)
             if r <= 1e-5 * max(abs(theta), 1e-4 * scale):
                 return theta, x
-        return None
+        return SLOW
 
     def _indicator_warm(self, K_local, u, gamma, warm: IndicatorWarmStart):
         """The smallest eigenvalue from the previous eigenpair: shift a margin below the previous value
         (widened until the inertia certifies it), inverse iteration from the previous vector. A tight shift
         converges in a few iterations (rate (lambda_1 - shift) / (lambda_2 - shift)); a failed certificate
-        costs one factorisation only."""
+        costs one factorisation only; a certified shift that converges slowly goes to the exact path at once
+        (a wider margin would only slow it further)."""
         prev = warm.value
         margin = max(0.01 * abs(prev), 2.0 * warm.change, 1e-8 * max(1.0, abs(prev)))
         for _ in range(6):
             out = self._inverse_iteration(K_local, u, gamma, prev - margin, warm.vector, prev, max_iter=10)
+            if out is SLOW:
+                return None
             if out is not None:
                 warm.change = abs(out[0] - prev)
                 warm.value, warm.vector = out
@@ -267,11 +285,9 @@ class Frozen:
         The eigenvalue from the banded path, the vector by inverse iteration shifted just below it
         (O(N)); the dense eigensolver (O(N^3)) only if that fails."""
         d = 1.0 / np.sqrt(self.membrane.mass)
-        lam = self.indicator_exact(K_local, u, gamma)
-        shift = lam - 1e-3 * max(abs(lam), 1e-6)
-        found = self._inverse_iteration(K_local, u, gamma, shift, np.ones(self.membrane.n), lam)
-        if found is not None and abs(found[0] - lam) <= 1e-8 * max(1.0, abs(lam)):
-            return found[1] * d
+        _, vec = self._exact_pair(K_local, u, gamma)
+        if vec is not None:
+            return vec * d
         A = (self.membrane.sparse(K_local).toarray() + gamma * np.outer(u, u)) * d[:, None] * d[None, :]
         w, v = sla.eigh(A, subset_by_index=[0, 0])
         return v[:, 0] * d
@@ -335,7 +351,7 @@ class Frozen:
         for it in range(max_iter):
             g, K, u, gamma, p, V, ct = self.terms(q)
             if V > V_max:
-                raise NoConvergence(f"runaway: V = {V:.4g} passed {V_max:.4g}")
+                raise Runaway(f"runaway: V = {V:.4g} passed {V_max:.4g}")
             res = self.scaled_residual(g)
             if res < tol:
                 return q, it
@@ -350,8 +366,8 @@ class Frozen:
                 polished = True
                 try:
                     qn = self.newton(q, tol=tol)
-                    gn, Kn, un, gam_n, _, _, _ = self.terms(qn)
-                    Gn = self.potential(qn)
+                    _, Kn, un, gam_n, _, _, ct_n = self.terms(qn)
+                    Gn = self.potential_of(ct_n)
                     if Gn <= G + 1e-12 * max(1.0, abs(G)) and self.indicator_exact(Kn, un, gam_n) > 0:
                         return qn, it
                 except (NoConvergence, InadmissibleState):

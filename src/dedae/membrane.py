@@ -70,6 +70,21 @@ class CellTerms:
     vhess: np.ndarray | None  # (cells, 4, 4)
 
 
+def csc_scatter(rows, cols, shape):
+    """The CSC pattern of triplets (rows, cols), duplicates summed, and each triplet's position in its data,
+    so that triplet values v fill the matrix as ``np.bincount(map, weights=v, minlength=pattern.nnz)``.
+    Returns (pattern, map, position), ``position(r, c)`` giving the data positions of other entries."""
+    pattern = sp.csc_matrix((np.ones(len(rows)), (rows, cols)), shape=shape)
+    pattern.sum_duplicates()
+    pattern.sort_indices()
+    lookup = sp.csc_matrix((np.arange(pattern.nnz, dtype=float) + 1, pattern.indices, pattern.indptr), shape=shape)
+
+    def position(r, c):
+        return (np.asarray(lookup[r, c]).ravel() - 1).astype(np.int64)
+
+    return pattern, position(rows, cols), position
+
+
 class Membrane:
     """Discrete membrane on a grid with a material; physics only (no solver, no I/O)."""
 
@@ -93,13 +108,9 @@ class Membrane:
         self._band_pos = np.where(upper, (3 + self.h_rows - self.h_cols) * self.n + self.h_cols, 4 * self.n)
         self.mass = grid.node_mass
         # CSC pattern of the q-q Hessian with a scatter map (the snap indicator's shifted factorisations)
-        pat = sp.csc_matrix((np.ones(len(self.h_rows)), (self.h_rows, self.h_cols)), shape=(self.n, self.n))
-        pat.sum_duplicates()
-        pat.sort_indices()
-        lookup = sp.csc_matrix((np.arange(pat.nnz, dtype=float) + 1, pat.indices, pat.indptr), shape=pat.shape)
-        self._csc_map = (np.asarray(lookup[self.h_rows, self.h_cols]).ravel() - 1).astype(np.int64)
+        pat, self._csc_map, position = csc_scatter(self.h_rows, self.h_cols, (self.n, self.n))
         self._csc_indices, self._csc_indptr, self._csc_nnz = pat.indices, pat.indptr, pat.nnz
-        self.csc_diag = (np.asarray(lookup[np.arange(self.n), np.arange(self.n)]).ravel() - 1).astype(np.int64)
+        self.csc_diag = position(np.arange(self.n), np.arange(self.n))
         d = 1.0 / np.sqrt(self.mass)
         self._csc_scale = d[self.h_rows] * d[self.h_cols]
         self.identity_perm = np.arange(self.n)
@@ -108,11 +119,7 @@ class Membrane:
         n = self.n
         b_rows = np.concatenate([self.h_rows, np.arange(n), np.full(n, n), [n]])
         b_cols = np.concatenate([self.h_cols, np.full(n, n), np.arange(n), [n]])
-        bpat = sp.csc_matrix((np.ones(len(b_rows)), (b_rows, b_cols)), shape=(n + 1, n + 1))
-        bpat.sum_duplicates()
-        bpat.sort_indices()
-        blook = sp.csc_matrix((np.arange(bpat.nnz, dtype=float) + 1, bpat.indices, bpat.indptr), shape=bpat.shape)
-        self._bord_map = (np.asarray(blook[b_rows, b_cols]).ravel() - 1).astype(np.int64)
+        bpat, self._bord_map, _ = csc_scatter(b_rows, b_cols, (n + 1, n + 1))
         self._bord_indices, self._bord_indptr, self._bord_nnz = bpat.indices, bpat.indptr, bpat.nnz
 
     # ---------------------------------------------------------------- kinematics and volume
@@ -225,20 +232,17 @@ class Membrane:
         data = np.bincount(self._bord_map, weights=vals, minlength=self._bord_nnz)
         return sp.csc_matrix((data, self._bord_indices, self._bord_indptr), shape=(self.n + 1, self.n + 1))
 
-    def scaled_csc(self, local: np.ndarray, shift: float = 0.0, reuse: bool = False) -> sp.csc_matrix:
+    def scaled_csc(self, local: np.ndarray, shift: float) -> sp.csc_matrix:
         """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).
 
-        ``reuse``: fill one cached matrix in place (no constructor checks; valid until the next such call)."""
+        One cached matrix filled in place (no constructor checks): valid until the next call."""
         data = np.bincount(self._csc_map, weights=self.hessian_values(local) * self._csc_scale,
                            minlength=self._csc_nnz)
-        if shift:
-            data[self.csc_diag] -= shift
-        if reuse:
-            if self._csc_buffer is None:
-                self._csc_buffer = sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n, self.n))
-            self._csc_buffer.data[:] = data
-            return self._csc_buffer
-        return sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n, self.n))
+        data[self.csc_diag] -= shift
+        if self._csc_buffer is None:
+            self._csc_buffer = sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n, self.n))
+        self._csc_buffer.data[:] = data
+        return self._csc_buffer
 
     def banded_upper(self, local: np.ndarray) -> np.ndarray:
         """Symmetric banded storage (upper form, u = 3) for scipy.linalg's *_banded routines."""

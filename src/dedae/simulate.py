@@ -15,13 +15,15 @@ import numpy as np
 from dedae import events as ev
 from dedae.continuation import CurvePoints, fold_by_extrapolation, follow_voltage, land, trace_pressure
 from dedae.dae import BalloonDAE
-from dedae.equilibrium import Frozen, IndicatorWarmStart, NoConvergence, inflate
+from dedae.equilibrium import Frozen, IndicatorWarmStart, NoConvergence, Runaway, inflate
 from dedae.grid import Grid
 from dedae.loading import FixedAir, Pressure, VoltageProgram
 from dedae.material import InadmissibleState, Material
 from dedae.membrane import Membrane
 from dedae.result import Curve, Event, Result, SolverStats
 
+#: an IDA failure with min sigma1 below this fraction of max sigma1 is the slack event (IDA stalls at its edge)
+SLACK_EDGE = 1e-4
 
 @dataclass(frozen=True)
 class Scene:
@@ -50,7 +52,7 @@ class Scene:
     gent_lock: str = "stop"
     lock_fraction: float = 0.98
     runaway_V: float = 1000.0
-    stop_at_critical: bool = False  # ramps: end the run once its critical voltage is settled
+    stop_at_critical: bool = False  # non-constant programs: end the run once its critical voltage is settled
     fold_fraction: float = 0.05
     curve_limit: str = "short"
     curve_p_max: float = 2.5
@@ -192,13 +194,12 @@ def _inflate(scene: Scene, mem: Membrane):
 def _no_landing(exc, scene: Scene, when: str = ""):
     """(event kind, status) for a snap-through whose landing was not found: a runaway (past runaway_V or
     into the Gent lock) is a stop, a descent that did not converge a failure; the reason says which."""
-    text = str(exc)
     where = f" {when}" if when else ""
-    if isinstance(exc, InadmissibleState) or "Gent lock" in text:
+    if isinstance(exc, InadmissibleState):
         return "runaway", f"stopped: runaway{where} (no stable landing below the Gent lock)"
-    if text.startswith("runaway"):
+    if isinstance(exc, Runaway):
         return "runaway", f"stopped: runaway{where} (no stable landing below V = {scene.runaway_V:g})"
-    return "landing_failed", f"failed: no landing found after the snap-through{where} ({text})"
+    return "landing_failed", f"failed: no landing found after the snap-through{where} ({exc})"
 
 
 def _inflation_failed(scene: Scene, mem: Membrane, exc) -> Result:
@@ -227,13 +228,14 @@ def _critical_from_history(rec: Recorder):
 
     Growth episodes are the prominent peaks of dV/dt (prominence >= half the height). An episode is
     voltage-driven when the Maxwell stress at the pole is a fair share of the elastic one,
-    phi^2 l_pole^2 >= 0.05; this sets aside the creep of the inflation, which under a slow ramp
-    happens at phi ~ K t_v with dV/dphi = (dV/dt)/K large but nothing to do with the voltage.
+    phi^2 l_pole^2 >= 0.05, and the voltage rises over it; this sets aside the creep of the inflation,
+    which under a slow ramp happens at phi ~ K t_v with dV/dphi = (dV/dt)/K large but nothing to do with
+    the voltage (an episode under a falling voltage is not voltage-driven either).
     ``sharpness`` is the episode's dV/dphi over the mean dV/dphi since the start of the run: near 1 the
     "critical voltage" marks a gradual rise (no instability), tens for a near-miss of a fold.
     A fold with no stable landing (runaway) counts as the snap-through. When such a creep episode
-    accelerated (dV/dt rising 20% above its start: the balloon crept over a pressure hump, p0 above the
-    long-time peak) before the critical voltage, the result says so (``after_creep_growth_t``/``_phi``):
+    accelerated (its dV/dt peak above both 1 and 1.2 times the first step's: the balloon crept over a pressure
+    hump, p0 above the long-time peak) before the critical voltage, the result says so (``after_creep_growth_t``/``_phi``):
     that critical voltage belongs to the state beyond the hump."""
     from scipy.signal import find_peaks
 
@@ -439,6 +441,14 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
             r = solver.step(scene.t_end, method="onestep", tstop=t_next)
             rec.seg_nfev, rec.seg_njev = int(r.nfev), int(r.njev)
             if r.status < 0:
+                # where the meridional tension vanishes the shape equations degenerate and IDA can fail just
+                # before the slack event's zero: a failure at the edge of slack is that event
+                vals, _, ct = ev.event_values(mem, gas, q, z1, z2, voltage(t), settings, with_indicator=False)
+                if vals[ev.SLACK] < SLACK_EDGE * max(1.0, float(np.max(ct.resp.S[0]))):
+                    rec.info["slack_at_solver_failure"] = f"IDA: {r.message} at t = {float(r.t):.6g}"
+                    fired = np.zeros(ev.N_EVENTS)
+                    fired[ev.SLACK] = -1
+                    return state_events(fired, t, q, z1, z2, p, ct)
                 return rec.result(f"failed: IDA: {r.message} at t = {float(r.t):.6g}",
                                   critical=_critical_from_history(rec))
             if r.status == 0 and float(r.t) <= t:
@@ -459,6 +469,7 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                 checkpoint(rec.result("interrupted"))
                 last_flush = _time.perf_counter()
             eps_t = 1e-12 * max(1.0, t)
+            watch_critical = scene.stop_at_critical and voltage.kind != "constant"
             while k_out < len(outputs) and outputs[k_out] <= t + eps_t:
                 t_out = float(outputs[k_out])
                 if t_out >= t - eps_t:
@@ -473,7 +484,8 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                     qi = _newton_step(Frozen(mem, gas, voltage(t_out), a1, a2), qi)
                     rec.store(t_out, qi, a1, a2, float(gas.pressure(mem.volume(qi))), voltage(t_out))
                 k_out += 1
-                if scene.stop_at_critical and voltage.kind != "constant":
+                if watch_critical:  # at the step's first output: later ones cannot change the answer
+                    watch_critical = False
                     crit = _settled_critical(rec, voltage(t))
                     if crit is not None:
                         return rec.result("stopped: critical voltage reached", critical=crit)
@@ -496,9 +508,8 @@ def run_transient(scene: Scene, progress=None, checkpoint=None, should_stop=None
                 else:
                     t_fold = t
                 t_fold = min(max(t_fold, t), scene.t_end)
-                yp = np.array(r.yp, dtype=float)
-                rate1 = yp[dae.layout.zeta1].reshape(z1.shape)
-                rate2 = yp[dae.layout.zeta2].reshape(z2.shape)
+                rate1 = yp_now[dae.layout.zeta1].reshape(z1.shape)
+                rate2 = yp_now[dae.layout.zeta2].reshape(z2.shape)
                 dt = (t_fold - t) * 1.02 + 1e-9 * max(1.0, t)
                 zf1, zf2 = z1 + rate1 * dt, z2 + rate2 * dt
                 tj = t + dt
@@ -561,10 +572,8 @@ def _newton_step(prob: Frozen, q):
     except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
         return q
     trial = q + step
-    kin = prob.membrane.kinematics(trial)
-    if not (np.all(np.isfinite(trial)) and np.all(kin.l1 > 0) and np.all(kin.l2 > 0)):
-        return q
-    return trial
+    # admissible: finite, positive stretches and below the Gent lock (the potential is finite exactly then)
+    return trial if np.all(np.isfinite(trial)) and np.isfinite(prob.potential(trial)) else q
 
 
 def _make_ida(scene: Scene, dae: BalloonDAE, eventsfn, jacfn):
