@@ -398,7 +398,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         ladder_, rtols_, s3_ladder = [25, 50, 100, 160, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
             [25, 50, 100, 200]
         solver_ns, solver_rtols = [25, 50, 100, 200, 400], [1e-3, 1e-6]
-        scale_ns_, asks, prof = [100, 200, 400, 800, 1600], [1e-3, 1e-5], (155, 1e-5)
+        scale_ns_, asks, prof = [100, 200, 400, 800, 1600], [1e-3, 1e-4, 1e-5], (155, 1e-5)
     ladder = list(ladder) if ladder else ladder_
     rtols = list(rtols) if rtols else rtols_
     scale_ns = list(scale_ns) if scale_ns else scale_ns_
