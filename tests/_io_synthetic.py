@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dedae.result import Curve, Event, Result, SolverStats
+from dedae.analyses.result import Curve, Event, Result, SolverStats
 
 
 def make_result(name="synthetic", status="complete", analysis="transient", n_out=7, n_cells=6, n_branches=2,
@@ -50,3 +50,34 @@ def leaf_keys(tree, prefix=""):
             yield from leaf_keys(v, prefix + k + ".")
         else:
             yield prefix + k
+
+
+class FakeSolver:
+    """Stands in for the solvers behind the job runner (``dedae.studies.job.run_config``) and ``dedae
+    equilibria``: records calls, returns a synthetic Result, can run a ``script(config, observer, partial)``
+    first (its non-None return is the run's Result)."""
+
+    def __init__(self):
+        self.calls = []
+        self.status = "complete"
+        self.script = None
+        self.equilibria_result = []
+
+    def run(self, config, observer=None):
+        from dedae.analyses.observer import SILENT
+        from dedae.io.config import Config
+
+        observer = SILENT if observer is None else observer
+        self.calls.append(config)
+        assert isinstance(config, Config)
+        partial = make_result(name=config.name, status="running", n_out=3)
+        if self.script:
+            out = self.script(config, observer, partial)
+            if out is not None:
+                return out
+        observer.step(1.0, config.get("time.t_end"), 0)
+        return make_result(name=config.name, status=self.status)
+
+    def equilibria(self, phi, p, k, jlim, limit, cells):
+        self.calls.append(dict(phi=phi, p=p, k=k, jlim=jlim, limit=limit, cells=cells))
+        return self.equilibria_result

@@ -1,4 +1,4 @@
-"""The ``dedae`` command line: run | info | equilibria | plot | sweep | bench (INTERFACE.md).
+"""The ``dedae`` command line: run | info | equilibria | plot | sweep | bench (docs/cli.md).
 
 Exit codes: 0 finished (complete, or stopped by a configured event), 1 the solver failed (archive still written),
 2 invalid input (one ``dedae: error: ...`` line on stderr, nothing written), 130 interrupted (SIGINT/SIGTERM;
@@ -14,13 +14,12 @@ import os
 import signal
 import sys
 import tempfile
-import time
 from typing import Sequence
 
-from dedae.config import ConfigError, load_config
+from dedae.io.config import ConfigError, load_config
+from dedae.studies.progress import Progress, isatty
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
-PROGRESS_AFTER_S = 2.0
 
 
 class UsageError(Exception):
@@ -111,28 +110,6 @@ class _StopFlag:
         return self.stop
 
 
-class _Progress:
-    def __init__(self, enabled: bool):
-        self.enabled = enabled
-        self.start = time.monotonic()
-        self.shown = False
-
-    def __call__(self, t, t_end, n_events=0):
-        if not self.enabled or time.monotonic() - self.start <= PROGRESS_AFTER_S:
-            return
-        try:
-            sys.stderr.write(f"\r t = {float(t):.4g} / {float(t_end):g}  events: {int(n_events)}   ")
-            sys.stderr.flush()
-            self.shown = True
-        except Exception:  # pragma: no cover (closed stderr)
-            self.enabled = False
-
-    def close(self):
-        if self.shown:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
-
-
 # ----------------------------------------------------------------------------------------- commands
 
 def cmd_run(args) -> int:
@@ -142,12 +119,12 @@ def cmd_run(args) -> int:
     path = cfg.get("output.archive")
     _check_archive_target(path, "output.archive" if not args.output else "-o")
 
-    job = _lazy("dedae.job", "the solvers")  # lazily: heavy, and the CLI must import without them
+    job = _lazy("dedae.studies.job", "the solvers")  # lazily: heavy, and the CLI must import without them
 
     prov = {"command": " ".join(["dedae", *args._argv]),
             "config_file": cfg.source, "overrides": [str(o) for o in (args.set or [])], "cwd": os.getcwd()}
     stop = _StopFlag().install()
-    progress = _Progress(enabled=not args.quiet and _isatty(sys.stderr))
+    progress = Progress(enabled=not args.quiet and isatty(sys.stderr), tty=True)  # runs show progress on a terminal only
     try:
         result = job.run_to_archive(cfg, path, prov, progress=progress, should_stop=stop,
                                     warn=lambda text: print(f"dedae: warning: {text}", file=sys.stderr))
@@ -180,13 +157,6 @@ def _lazy(module: str, what: str):
         raise
 
 
-def _isatty(stream) -> bool:
-    try:
-        return bool(stream.isatty())
-    except Exception:
-        return False
-
-
 def _fmt(v, spec=".6g") -> str:
     if v is None:
         return "-"
@@ -198,7 +168,7 @@ def _fmt(v, spec=".6g") -> str:
 
 
 def cmd_info(args) -> int:
-    from dedae import archive
+    from dedae.io import archive
 
     d = archive.info(args.archive)
     if args.json:
@@ -235,7 +205,7 @@ def _check_num(opt, v, lo=None, hi=None, lo_open=False, allowed=""):
 
 
 def cmd_equilibria(args) -> int:
-    from dedae.config import DEFAULTS, MAX_CELLS, PHI_ALLOWED, PHI_MAX
+    from dedae.io.config import DEFAULTS, MAX_CELLS, PHI_ALLOWED, PHI_MAX
 
     k = DEFAULTS["material"]["k"] if args.k is None else args.k
     jlim = DEFAULTS["material"]["jlim"] if args.jlim is None else args.jlim
@@ -246,11 +216,11 @@ def cmd_equilibria(args) -> int:
     _check_num("--jlim", jlim, 3, lo_open=True, allowed="a number > 3")
     _check_num("--cells", cells, 4, MAX_CELLS, allowed=f"an integer in [4, {MAX_CELLS}]")
 
-    api = _lazy("dedae.api", "the solvers")
-    eqs = api.equilibria(phi=args.phi, p=args.p, k=k, jlim=jlim, limit=args.limit, cells=cells)
+    analyses = _lazy("dedae.analyses.equilibria", "the solvers")
+    eqs = analyses.equilibria(phi=args.phi, p=args.p, k=k, jlim=jlim, limit=args.limit, cells=cells)
     eqs = sorted(eqs, key=lambda e: e["V"])
     if args.json:
-        from dedae.archive import json_safe
+        from dedae.io.archive import json_safe
         print(json.dumps(json_safe(eqs), allow_nan=False))
         return EXIT_OK
     cols = ("V", "p", "phi", "pole_stretch", "convex", "morse_index", "stable")
@@ -266,7 +236,7 @@ def cmd_equilibria(args) -> int:
 
 
 def cmd_plot(args) -> int:
-    from dedae import archive
+    from dedae.io import archive
 
     archive.info(args.archive)  # damaged or missing archive: exit 2 before anything is written
     outdir = args.output
@@ -275,7 +245,7 @@ def cmd_plot(args) -> int:
         outdir = os.path.join(os.path.dirname(args.archive), f"{stem}_plots")
     check_output_dir(outdir, "-o")
 
-    plots = _lazy("dedae.plots", "plotting")
+    plots = _lazy("dedae.plots.results", "plotting")
     for p in plots.plot_archive(args.archive, outdir):
         print(p)
     return EXIT_OK
@@ -286,7 +256,7 @@ def _interrupt_on_term(signum, frame):
 
 
 def cmd_sweep(args) -> int:
-    from dedae import sweep
+    from dedae.studies import sweep
 
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", f"{args.workers} is not a worker count", "an integer >= 1")
@@ -300,19 +270,11 @@ def cmd_sweep(args) -> int:
     check_output_dir(os.path.join(study.folder, "cases"), "folder" if not args.output else "-o")
     show = not args.quiet
 
+    reporter = Progress(enabled=show, after_s=0.0)
+
     def progress(done, total, failed, running, elapsed):
-        if not show:
-            return
-        eta = f", about {elapsed / done * (total - done):.0f} s to go" if done and done < total else ""
-        text = f"sweep {study.name}: {done}/{total} cases done, {failed} failed, {running} running, {elapsed:.0f} s{eta}"
-        try:
-            if _isatty(sys.stderr):
-                sys.stderr.write("\r" + text + "   ")
-            elif done == total or done % max(1, total // 10) == 0:
-                sys.stderr.write(text + "\n")
-            sys.stderr.flush()
-        except Exception:  # pragma: no cover
-            pass
+        reporter.update(done, total, f"sweep {study.name}: {done}/{total} cases done, {failed} failed, "
+                                     f"{running} running")
 
     old = signal.signal(signal.SIGTERM, _interrupt_on_term)  # SIGTERM like Ctrl-C: finished cases are kept
     try:
@@ -326,11 +288,10 @@ def cmd_sweep(args) -> int:
         return EXIT_FAILED
     finally:
         signal.signal(signal.SIGTERM, old)
-        if show and _isatty(sys.stderr):
-            sys.stderr.write("\n")
+        reporter.close()
     plots = []
     if not args.no_plots and not out.interrupted:
-        study_plots = _lazy("dedae.study_plots", "plotting")
+        study_plots = _lazy("dedae.plots.study", "plotting")
         plots = study_plots.plot_study(out.rows, study.varied, study.folder)
     failed = [r for r in out.rows if str(r["status"]).startswith(("failed", "error"))]
     if show:
@@ -347,14 +308,15 @@ def cmd_sweep(args) -> int:
 def cmd_bench(args) -> int:
     check_output_dir(args.output, "-o")
     if args.sweep:
-        from dedae import sweep, sweep_bench
+        from dedae.bench import sweep as sweep_bench
+        from dedae.studies import sweep
 
         sweep.load_study(args.sweep)  # a bad study: exit 2 before anything runs
         print(sweep_bench.run(args.sweep, args.output))
         return EXIT_OK
-    from dedae import bench
+    from dedae.bench import work_precision
 
-    print(bench.main(args.output, quick=args.quick))
+    print(work_precision.main(args.output, quick=args.quick))
     return EXIT_OK
 
 
@@ -378,7 +340,7 @@ def _int(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from dedae import __version__
+    from dedae.version import __version__
 
     p = _Parser(prog="dedae", description="Viscoelastic dielectric-elastomer balloon: runs, archives, equilibria.")
     p.add_argument("--version", action="version", version=f"dedae {__version__}")
@@ -395,7 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     i = sub.add_parser("info", help="summarise an archive")
     i.add_argument("archive", metavar="ARCHIVE")
-    i.add_argument("--json", action="store_true", help="one JSON object (INTERFACE.md)")
+    i.add_argument("--json", action="store_true", help="one JSON object (docs/cli.md)")
     i.set_defaults(func=cmd_info)
 
     e = sub.add_parser("equilibria", help="all equilibria at a pressure and voltage (pressure control)")
@@ -438,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    from dedae.archive import ArchiveError
+    from dedae.io.archive import ArchiveError
 
     argv = list(sys.argv[1:] if argv is None else argv)
     try:

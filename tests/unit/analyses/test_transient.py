@@ -1,0 +1,248 @@
+"""The viscoelastic DAE and the run loop: Jacobian, Lyapunov function, gas law, limits, branch equivalence."""
+
+import numpy as np
+import pytest
+
+from dedae.transient.dae import BalloonDAE
+from dedae.static.descent import inflate
+from dedae.discrete.grid import Grid
+from dedae.model.loading import FixedAir, VoltageProgram
+from dedae.model.material import Branch, Material
+from dedae.discrete.membrane import Membrane
+from support import config_path
+from support import scene as make_scene
+from dedae.analyses.quasistatic import run_quasistatic
+from dedae.analyses.transient import run_transient
+
+
+def _scene(**kw):
+    base = dict(grid=Grid.graded(16), chamber_volume=275.0, voltage=VoltageProgram("constant", phi=0.12),
+                t_end=3.0, outputs=tuple(np.linspace(0, 3.0, 31)))
+    base.update(kw)
+    return make_scene(**base)
+
+
+def test_dae_jacobian_matches_finite_differences():
+    mat = Material(k=0.3, jlim=270.0, branches=(Branch(0.4, 200.0, 1.0), Branch(0.3, 270.0, 5.0)))
+    grid = Grid.graded(10)
+    mem = Membrane(grid, mat)
+    q = inflate(Membrane(grid, mat.short_time()), 1.5).q
+    dae = BalloonDAE(mem, FixedAir.through(1.5, mem.volume(q), 300.0), VoltageProgram("ramp", rate=1.0))
+    rng = np.random.default_rng(3)
+    z = 0.05 * rng.standard_normal((2, 2, grid.cells))
+    y = dae.pack(q, z[0], z[1])
+    y[-1] += 0.02
+    yp = rng.standard_normal(len(y))
+    t, cj, h = 0.11, 2.5, 1e-7
+    J = dae.jacobian_matrix(t, y, cj).toarray()
+    fd = np.zeros_like(J)
+    for k in range(len(y)):
+        e = np.zeros(len(y))
+        e[k] = h
+        rp, rm = np.zeros(len(y)), np.zeros(len(y))
+        dae.residual(t, y + e, yp + cj * e, rp)
+        dae.residual(t, y - e, yp - cj * e, rm)
+        fd[:, k] = (rp - rm) / (2 * h)
+    assert np.max(np.abs(fd - J)) < 1e-6 * np.max(np.abs(J))
+    # the sparsity pattern holds every nonzero of the finite-difference Jacobian
+    pattern = dae.sparsity.toarray() != 0
+    assert not np.any((np.abs(fd) > 1e-9 * np.max(np.abs(J))) & ~pattern)
+
+
+def test_lyapunov_potential_never_increases_and_gas_law_holds():
+    """Fixed phi, fixed air: G = membrane + battery + gas can only decrease, also across a jump."""
+    res = run_transient(_scene())
+    assert res.status == "complete"
+    G = res.scalars["potential"]
+    steps = np.diff(G)
+    assert np.all(steps <= 1e-6), steps.max()
+    snaps = [e for e in res.events if e.kind == "snap_through"]
+    assert snaps, "the fig. 9 scene (phi = 0.12, Vc = 275) must snap through"
+    for e in snaps:
+        assert e.data["G_after"] < e.data["G_before"]
+        assert e.data["V_after"] > e.data["V_before"]
+    C = res.info["gas_lines"][0]["C"]
+    law = (res.scalars["p"] + 100.0) * (res.scalars["V"] + 275.0)
+    assert np.max(np.abs(law - C)) / C < 1e-9
+
+
+def test_balloon_turns_non_convex_and_hoop_stress_compressive():
+    """Paper figs. 9-11: the relaxing balloon bulges at the pole; the hoop stress turns compressive."""
+    res = run_transient(_scene(grid=Grid.graded(24)))
+    mem = Membrane(Grid.graded(24), Material.paper())
+    x, z = res.nodes["x"], res.nodes["z"]
+    convex = [mem.is_convex(mem.grid.join(x[i], z[i])) for i in range(len(res.t))]
+    assert convex[0] and not convex[-1]
+    assert any(e.kind == "hoop_compression" for e in res.events)
+    assert np.min(res.cells["sigma2"][-1]) < 0 < np.min(res.cells["sigma2"][0])
+
+
+def test_two_half_branches_reproduce_one():
+    one = run_transient(_scene(t_end=1.0, outputs=tuple(np.linspace(0, 1, 11))))
+    two_mat = Material(k=0.5, jlim=270.0, branches=(Branch(0.25, 270.0, 1.0), Branch(0.25, 270.0, 1.0)))
+    two = run_transient(_scene(material=two_mat, t_end=1.0, outputs=tuple(np.linspace(0, 1, 11))))
+    assert one.status == two.status == "complete"
+    n = min(len(one.t), len(two.t))
+    assert np.allclose(one.scalars["V"][:n], two.scalars["V"][:n], rtol=1e-4)
+    assert [e.kind for e in one.events] == [e.kind for e in two.events]
+
+
+def test_hyperelastic_transient_is_the_quasistatic_answer():
+    kw = dict(material=Material.paper(1.0), voltage=VoltageProgram("ramp", rate=1.0, phi_end=0.2), snap="stop",
+              chamber_volume=525.0, t_end=0.2)
+    a = run_transient(_scene(**kw))
+    b = run_quasistatic(_scene(analysis="quasistatic", **kw))
+    assert a.critical["kind"] == b.critical["kind"] == "snap_through"
+    assert a.critical["phi"] == pytest.approx(b.critical["phi"], rel=1e-12)
+
+
+def _ramp_critical(K, Vc=525.0, cells=16):
+    sc = _scene(grid=Grid.graded(cells), chamber_volume=Vc, voltage=VoltageProgram("ramp", rate=K), t_end=0.2 / K,
+                outputs=tuple(np.linspace(0, 0.2 / K, 21)), snap="stop")
+    return run_transient(sc).critical
+
+
+def _quasistatic_critical(limit, Vc=525.0, cells=16):
+    sc = _scene(analysis="quasistatic", grid=Grid.graded(cells), chamber_volume=Vc, curve_limit=limit,
+                voltage=VoltageProgram("ramp", rate=1.0, phi_end=0.2), snap="stop")
+    return run_quasistatic(sc).critical
+
+
+def test_fast_ramps_approach_the_short_time_limit():
+    short = _quasistatic_critical("short")["phi"]
+    fast = _ramp_critical(100.0)["phi"]
+    faster = _ramp_critical(1000.0)["phi"]
+    assert fast < short and faster < short  # viscosity lowers the critical voltage
+    assert abs(faster - short) < abs(fast - short)  # and the gap closes as K grows
+    assert abs(fast - short) / short < 0.01
+
+
+def test_critical_voltage_falls_as_the_ramp_slows_and_as_vc_grows():
+    """Paper figs. 12, 15: K = 1 snaps at a lower voltage than the viscosity-free balloon; Vc = 525 below 275."""
+    k1_525 = _ramp_critical(1.0, 525.0)
+    k1_275 = _ramp_critical(1.0, 275.0)
+    k05_525 = _ramp_critical(0.5, 525.0)
+    assert k1_525["kind"] == "snap_through"
+    assert k05_525["phi"] < k1_525["phi"] < _quasistatic_critical("short")["phi"]
+    assert k1_525["phi"] < k1_275["phi"]
+
+
+def test_slow_ramp_follows_the_long_time_curve():
+    sc_long = _scene(analysis="quasistatic", grid=Grid.graded(16), chamber_volume=525.0, curve_limit="long",
+                     voltage=VoltageProgram("ramp", rate=1.0, phi_end=0.12))
+    long = run_quasistatic(sc_long)
+    slow = run_transient(_scene(grid=Grid.graded(16), chamber_volume=525.0, voltage=VoltageProgram("ramp", rate=0.01),
+                                t_end=12.0, outputs=tuple(np.linspace(0, 12, 25))))
+    fast = run_transient(_scene(grid=Grid.graded(16), chamber_volume=525.0, voltage=VoltageProgram("ramp", rate=1.0),
+                                t_end=0.1, outputs=tuple(np.linspace(0, 0.1, 11))))
+    for phi in (0.06, 0.1):
+        v_long = np.interp(phi, long.scalars["phi"], long.scalars["V"])
+        v_slow = np.interp(phi, slow.scalars["phi"], slow.scalars["V"])
+        v_fast = np.interp(phi, fast.scalars["phi"], fast.scalars["V"])
+        assert abs(v_slow - v_long) / v_long < 0.03
+        assert abs(v_fast - v_long) / v_long > 0.2  # a fast ramp is far from the relaxed state
+
+
+def test_fig7_vc500_creeps_vc5000_snaps():
+    """Paper fig. 7b: phi = 0, k = 0.5, p0 = 1.2: a small chamber creeps to rest, a large one snaps."""
+    kw = dict(p0=1.2, voltage=VoltageProgram("constant", phi=0.0), t_end=12.0, outputs=tuple(np.linspace(0, 12, 25)))
+    small = run_transient(_scene(chamber_volume=500.0, **kw))
+    large = run_transient(_scene(chamber_volume=5000.0, **kw))
+    assert not [e for e in small.events if e.kind == "snap_through"]
+    assert np.all(np.diff(small.scalars["V"]) >= -1e-9)  # creep: the volume only grows
+    snaps = [e for e in large.events if e.kind == "snap_through"]
+    assert snaps and 1.0 < snaps[0].t < 12.0
+
+
+def test_breakdown_field_ends_the_run_where_the_field_peaks():
+    res = run_transient(_scene(breakdown_field=2.0))
+    assert res.status == "stopped: breakdown"
+    ev = [e for e in res.events if e.kind == "breakdown"][0]
+    assert ev.data["X"] < 0.3  # the field peaks in the thinned bulge near the pole
+    assert np.max(res.cells["field"][-1]) == pytest.approx(2.0, rel=1e-3)
+    assert np.max(res.cells["field"][0]) < 2.0
+
+
+def test_gent_lock_event_stops_or_records():
+    stop = run_transient(_scene(lock_fraction=0.5))
+    assert stop.status == "stopped: gent_lock"
+    assert any(e.kind == "gent_lock" for e in stop.events)
+    record = run_transient(_scene(lock_fraction=0.5, gent_lock="record"))
+    assert record.status == "complete"
+    assert any(e.kind == "gent_lock" for e in record.events)
+    assert record.t[-1] == pytest.approx(3.0)
+
+
+def test_hoop_compression_can_stop_the_run():
+    res = run_transient(_scene(hoop="stop"))
+    assert res.status == "stopped: hoop_compression"
+    assert np.min(res.cells["sigma2"][-1]) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_ramp_ends_slack_where_the_gauge_pressure_vanishes():
+    """Past the snaps the voltage drives V to the gas's zero-gauge volume C/p_atm - Vc: with no pressure
+    the meridian cannot stay curved under tension, sigma1 -> 0, and the run stops honestly (no tension field)."""
+    res = run_transient(_scene(chamber_volume=275.0, voltage=VoltageProgram("ramp", rate=1.0), t_end=0.2,
+                               outputs=tuple(np.linspace(0, 0.2, 11))))
+    assert res.status.startswith("stopped: slack")
+    assert abs(res.scalars["p"][-1]) < 1e-3
+    C = res.info["gas_lines"][0]["C"]
+    assert res.scalars["V"][-1] == pytest.approx(C / 100.0 - 275.0, rel=0.01)
+    assert np.min(res.cells["sigma1"][-1]) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_consistent_yp_keeps_the_algebraic_equations_satisfied_to_first_order():
+    """d/dt of the algebraic residual along (yp, 1) vanishes: voltage ramp, fixed air, random dashpots."""
+    mat = Material.paper(0.5)
+    grid = Grid.graded(12)
+    mem = Membrane(grid, mat)
+    q = inflate(Membrane(grid, mat.short_time()), 1.5).q
+    dae = BalloonDAE(mem, FixedAir.through(1.5, mem.volume(q), 275.0), VoltageProgram("ramp", rate=1.0))
+    rng = np.random.default_rng(5)
+    y = dae.pack(q, 0.05 * rng.standard_normal((1, 12)), 0.05 * rng.standard_normal((1, 12)))
+    t, h = 0.05, 1e-6
+    yp = dae.consistent_yp(t, y)
+    rp, rm = np.zeros(len(y)), np.zeros(len(y))
+    dae.residual(t + h, y + h * yp, yp, rp)
+    dae.residual(t - h, y - h * yp, yp, rm)
+    alg = dae.layout.algebraic
+    scale = np.max(np.abs(dae.jacobian_matrix(t, y, 0.0).toarray()))
+    assert np.max(np.abs((rp - rm)[alg] / (2 * h))) < 1e-8 * scale
+    r = np.zeros(len(y))
+    dae.residual(t, y, yp, r)
+    assert np.max(np.abs(r[dae.layout.zeta1])) == 0.0 and np.max(np.abs(r[dae.layout.zeta2])) == 0.0
+
+
+def test_outputs_interpolated_right_after_an_event_return():
+    from pathlib import Path
+
+    from dedae.studies.job import run_config
+    from dedae.io.config import load_config
+
+    # IDA reports a root it has just returned once more before it interpolates an output behind it: the
+    # ramp at Vc = 1000 (N = 40) meets hoop compression just past an output time
+    cfg = load_config(config_path("fig12_ramp_K05_vc525"), [
+        ("voltage.rate", 1), ("numerics.cells", 40), ("air.chamber_volume", 1000), ("time.t_end", 0.2),
+        ("events.critical", "stop")])
+    r = run_config(cfg)
+    assert r.status == "stopped: critical voltage reached", r.status
+    assert [e.kind for e in r.events][:1] == ["hoop_compression"]
+    assert np.all(np.diff(r.t) >= 0) and np.all(np.isfinite(r.scalars["V"]))
+    assert r.critical["kind"] == "steepest_growth" and 0.09 < r.critical["phi"] < 0.11
+
+
+def test_output_interpolant_is_exact_for_cubics_and_matches_a_step_to_its_order():
+    """segment.hermite, used for outputs between IDA's returned points: exact on cubic polynomials (end values
+    and slopes), and on exp(t) its error shrinks as h^4."""
+    from dedae.transient.segment import hermite
+
+    c = np.array([0.3, -1.2, 0.7, 2.0])  # y = c0 + c1 t + c2 t^2 + c3 t^3, two components
+    f = lambda t: np.array([np.polyval(c[::-1], t), np.polyval(2 * c[::-1], t)])
+    df = lambda t: np.array([np.polyval(np.polyder(c[::-1]), t), np.polyval(np.polyder(2 * c[::-1]), t)])
+    for t in (0.31, 0.5, 0.97):
+        np.testing.assert_allclose(hermite((0.2, f(0.2), df(0.2)), (1.1, f(1.1), df(1.1)), t), f(t), rtol=1e-13)
+    errs = []
+    for h in (0.1, 0.05):
+        mid = hermite((0.0, np.exp(0.0), np.exp(0.0)), (h, np.exp(h), np.exp(h)), h / 2)
+        errs.append(abs(mid - np.exp(h / 2)))
+    assert errs[0] / errs[1] == pytest.approx(16.0, rel=0.1)
