@@ -66,9 +66,14 @@ def check_output_dir(folder: str, what: str) -> None:
         raise ConfigError(what, f"cannot write in folder '{folder}' ({e.strerror or e})", allowed) from None
 
 
-def _check_archive_target(path: str, what: str) -> None:
+def _check_archive_target(path: str, what: str, protect=()) -> None:
+    """The archive may be a new file or replace a dedae archive; any other file (the config itself, a user's
+    notes) is refused before anything runs, and left byte for byte as it was."""
+    from dedae.io.archive import check_replaceable
+
     if os.path.isdir(path):
         raise ConfigError(what, f"'{path}' is a folder", "a path to an .h5 file")
+    check_replaceable(path, what, protect)
     check_output_dir(os.path.dirname(path), what)
 
 
@@ -117,7 +122,7 @@ def cmd_run(args) -> int:
     if args.output:
         cfg = load_config(cfg, [("output.archive", args.output)])
     path = cfg.get("output.archive")
-    _check_archive_target(path, "output.archive" if not args.output else "-o")
+    _check_archive_target(path, "output.archive" if not args.output else "-o", protect=(cfg.source,))
 
     job = _lazy("dedae.studies.job", "the solvers")  # lazily: heavy, and the CLI must import without them
 
@@ -193,7 +198,9 @@ def cmd_info(args) -> int:
                  f"{s['jacobian_evals']} jacobian evals, {_fmt(s['wall_s'], '.3g')} s"
                  + (f" ({s['linear_solver']})" if s.get("linear_solver") else ""))
     p = d["provenance"]
-    lines.append(f"  created: {p['created']} by dedae {p['dedae_version']} on {p.get('platform', '')}")
+    commit = f" (git {p['git_commit'][:12]}{'-dirty' if p['git_commit'].endswith('-dirty') else ''})" \
+        if p.get("git_commit") else ""
+    lines.append(f"  created: {p['created']} by dedae {p['dedae_version']}{commit} on {p.get('platform', '')}")
     print("\n".join(lines))
     return EXIT_OK
 
@@ -349,7 +356,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a YAML scene and write its HDF5 archive")
     r.add_argument("config", metavar="CONFIG", help="scene file (YAML)")
-    r.add_argument("-o", "--output", metavar="ARCHIVE", help="archive path (default: output.archive)")
+    r.add_argument("-o", "--output", metavar="ARCHIVE", help="archive path (default: output.archive); an existing dedae archive there is replaced, any "
+                        "other existing file (e.g. the config itself) is refused")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="override a config key; VALUE is YAML (repeatable)")
     r.add_argument("--quiet", "-q", action="store_true", help="no progress, no summary")

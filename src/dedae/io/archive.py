@@ -3,10 +3,11 @@
 Layout (everything dimensionless; every dataset has ``units`` and ``description`` attributes)::
 
     /                      attrs: format, format_version, status, name, analysis, config_yaml, dedae_version,
-                                  created, platform, python, numpy_version, scipy_version, h5py_version,
-                                  sksundae_version, solver_steps, solver_residual_evals, solver_jacobian_evals,
-                                  solver_wall_s, solver_linear_solver, solver_extra (JSON), critical (JSON),
-                                  info (JSON), provenance_extra (JSON)
+                                  git_commit ("" unless run from a git checkout), created, platform, python,
+                                  numpy_version, scipy_version, h5py_version, sksundae_version, solver_steps,
+                                  solver_residual_evals, solver_jacobian_evals, solver_wall_s,
+                                  solver_linear_solver, solver_extra (JSON), critical (JSON), info (JSON),
+                                  provenance_extra (JSON)
     /X        (X)          node coordinates, dimension scale
     /X_mid    (X_mid)      cell midpoints, dimension scale
     /t        (t)          output times, dimension scale
@@ -30,11 +31,13 @@ killed at any moment leaves the old archive, none, or the new one; never a parti
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import io
 import json
 import math
 import os
 import platform
+import subprocess
 import sys
 import tempfile
 from dataclasses import asdict
@@ -46,7 +49,7 @@ import numpy as np
 from dedae.analyses.result import (BRANCH_FIELDS, CELL_FIELDS, NODE_FIELDS, SCALAR_META, Curve, Event, Result,
                           SolverStats)
 
-__all__ = ["write", "load", "info", "ArchiveError", "FORMAT", "FORMAT_VERSION"]
+__all__ = ["write", "load", "info", "is_archive", "check_replaceable", "ArchiveError", "FORMAT", "FORMAT_VERSION"]
 
 FORMAT = "dedae-archive"
 FORMAT_VERSION = 1
@@ -120,6 +123,27 @@ def dedae_version() -> str:
         return str(__version__)
     except Exception:  # pragma: no cover
         return _version("dedae")
+
+
+@functools.lru_cache(maxsize=1)
+def git_commit() -> str:
+    """The git commit of the dedae source that is running, when it runs from a git checkout (an editable
+    install or ``src/`` on the path); ``"<sha>-dirty"`` when tracked files have local changes; ``""`` otherwise
+    (an installed wheel, no git). The source file must be tracked by that checkout, so a wheel installed into
+    a virtual environment that happens to sit inside some repository reports nothing."""
+    here = os.path.dirname(os.path.abspath(__file__))
+
+    def git(*args) -> str:
+        return subprocess.run(["git", "-C", here, *args], capture_output=True, text=True, timeout=10,
+                              check=True).stdout.strip()
+
+    try:
+        git("ls-files", "--error-unmatch", os.path.basename(__file__))
+        sha = git("rev-parse", "HEAD")
+        dirty = git("status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return f"{sha}-dirty" if dirty else sha
 
 
 def _attr_text(v) -> str:
@@ -215,6 +239,7 @@ def _write_into(f, r: Result, config_yaml: str, extra: dict) -> None:
     a["analysis"] = str(r.analysis)
     a["config_yaml"] = str(config_yaml or "")
     a["dedae_version"] = dedae_version()
+    a["git_commit"] = git_commit()  # "" when not run from a checkout
     a["created"] = _dt.datetime.now(_dt.timezone.utc).astimezone().isoformat(timespec="seconds")
     a["platform"] = platform.platform()
     a["python"] = sys.version.split()[0]
@@ -286,6 +311,51 @@ def _write_into(f, r: Result, config_yaml: str, extra: dict) -> None:
 
 
 # ----------------------------------------------------------------------------------------- read
+
+_HDF5_SIGNATURE = b"\x89HDF\r\n\x1a\n"
+
+
+def is_archive(path) -> bool:
+    """True when ``path`` is a file that a run wrote (an HDF5 file whose ``format`` attribute is dedae's run
+    archive format): the only kind of existing file a run may replace."""
+    path = os.fspath(path)
+    try:
+        with open(path, "rb") as fh:  # cheap refusal of text files and the like, without HDF5
+            if fh.read(len(_HDF5_SIGNATURE)) != _HDF5_SIGNATURE:
+                return False
+    except OSError:
+        return False
+    try:
+        import h5py
+
+        with h5py.File(path, "r") as f:
+            return _attr_text(f.attrs.get("format", "")) == FORMAT
+    except Exception:  # truncated or foreign HDF5: not ours to overwrite
+        return False
+
+
+def check_replaceable(path, key: str, protect=()) -> None:
+    """Refuse to write a run's archive over a user's file: ``path`` must not exist, or be a dedae run archive
+    (which is replaced). ``protect``: paths that must never be the target (the run's own config file).
+    Raises :class:`dedae.io.config.ConfigError` naming ``key`` (the option or config key that set the path)."""
+    from dedae.io.config import ConfigError
+
+    path = os.fspath(path)
+    allowed = "a new file, or an existing dedae archive (which is replaced)"
+    if not os.path.lexists(path):
+        return
+    if os.path.isdir(path):
+        raise ConfigError(key, f"'{path}' is a folder", "a path to an .h5 file")
+    for other in protect:
+        try:
+            if other is not None and os.path.samefile(path, os.fspath(other)):
+                raise ConfigError(key, f"'{path}' is the run's own config file; it is left as it is", allowed)
+        except OSError:
+            pass
+    if not is_archive(path):
+        raise ConfigError(key, f"'{path}' exists and is not a dedae archive; it is left as it is", allowed)
+
+
 
 def _open(path):
     import h5py
@@ -394,6 +464,7 @@ def _info(f) -> dict:
     extra = json.loads(_attr_text(a.get("provenance_extra", "{}")))
     provenance = {
         "dedae_version": _attr_text(a["dedae_version"]),
+        "git_commit": _attr_text(a.get("git_commit", "")),
         "created": _attr_text(a["created"]),
         "config_yaml": _attr_text(a["config_yaml"]),
         "platform": _attr_text(a.get("platform", "")),

@@ -221,6 +221,47 @@ def test_progress_only_on_tty_and_not_quiet(api, scene, monkeypatch, capsys):
     assert "\r" not in capsys.readouterr().err  # a run shorter than 2 s shows none
 
 
+# ------------------------------------------------------------------------------- never destroy a user's file
+
+def test_output_onto_config_or_a_user_file_is_refused_byte_for_byte(api, scene, tmp_path, capsys):
+    notes = tmp_path / "notes.txt"
+    notes.write_bytes(b"my notes\x00\xff\n")
+    before = {p: p.read_bytes() for p in (scene, notes)}
+    assert cli.main(["run", str(scene), "-o", str(scene)]) == 2
+    line = _one_error_line(capsys)
+    assert line.startswith("dedae: error: -o: ") and "own config" in line
+    assert cli.main(["run", str(scene), "-o", "notes.txt"]) == 2
+    line = _one_error_line(capsys)
+    assert line.startswith("dedae: error: -o: ") and "not a dedae archive" in line
+    assert {p: p.read_bytes() for p in (scene, notes)} == before
+    assert api.calls == []  # refused before anything ran
+    assert _files(tmp_path) == ["notes.txt", "scene.yaml"]
+
+
+def test_output_archive_key_onto_a_user_file_is_refused(api, scene, tmp_path, capsys):
+    hdf = tmp_path / "other.h5"  # an HDF5 file that a run did not write
+    import h5py
+
+    with h5py.File(hdf, "w") as f:
+        f["data"] = [1.0, 2.0]
+    before = hdf.read_bytes()
+    assert cli.main(["run", str(scene), "--set", "output.archive=other.h5"]) == 2
+    assert _one_error_line(capsys).startswith("dedae: error: output.archive: ")
+    assert hdf.read_bytes() == before and api.calls == []
+
+
+def test_output_replaces_an_existing_archive_and_help_says_so(api, scene, tmp_path, capsys):
+    assert cli.main(["run", str(scene), "-o", "a.h5", "--quiet"]) == 0
+    assert archive.is_archive(tmp_path / "a.h5")
+    api.status = "stopped: snap_through"
+    assert cli.main(["run", str(scene), "-o", "a.h5", "--quiet"]) == 0
+    assert archive.info(tmp_path / "a.h5")["status"] == "stopped: snap_through"
+    capsys.readouterr()
+    assert cli.main(["run", "--help"]) == 0
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert "existing dedae archive there is replaced" in help_text and "refused" in help_text
+
+
 # ------------------------------------------------------------------------------------------------ info
 
 INFO_KEYS = {"status", "name", "analysis", "final", "events", "critical", "samples", "curve", "solver",

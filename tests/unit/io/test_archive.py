@@ -187,3 +187,49 @@ def test_dedae_load_and_info_are_lazy_wrappers(tmp_path):
     archive.write(make_result(), path, CONFIG_YAML)
     assert dedae.load(path).status == "complete"
     assert dedae.info(path)["name"] == "synthetic"
+
+
+# ------------------------------------------------------------------------------------------ provenance
+
+def test_provenance_has_the_git_commit_of_the_checkout(tmp_path):
+    import shutil
+    import subprocess
+
+    if shutil.which("git") is None:
+        pytest.skip("git not installed")
+    pkg = os.path.dirname(archive.__file__)
+    try:
+        head = subprocess.run(["git", "-C", pkg, "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+    except subprocess.CalledProcessError:
+        pytest.skip("dedae is not running from a git checkout")
+    archive.git_commit.cache_clear()
+    p = archive.write(make_result(), tmp_path / "g.h5", CONFIG_YAML)
+    commit = archive.info(p)["provenance"]["git_commit"]
+    assert commit.removesuffix("-dirty") == head and len(head) == 40
+
+
+def test_provenance_commit_is_empty_without_git(tmp_path, monkeypatch):
+    def no_git(*args, **kw):
+        raise FileNotFoundError("git")
+
+    monkeypatch.setattr(archive.subprocess, "run", no_git)
+    archive.git_commit.cache_clear()
+    try:
+        p = archive.write(make_result(), tmp_path / "n.h5", CONFIG_YAML)
+        assert archive.info(p)["provenance"]["git_commit"] == ""
+    finally:
+        archive.git_commit.cache_clear()
+
+
+def test_is_archive_only_for_run_archives(tmp_path):
+    run = archive.write(make_result(), tmp_path / "r.h5", CONFIG_YAML)
+    text = tmp_path / "notes.txt"
+    text.write_text("notes")
+    foreign = tmp_path / "foreign.h5"
+    with h5py.File(foreign, "w") as f:
+        f["x"] = [1.0]
+    truncated = tmp_path / "cut.h5"
+    truncated.write_bytes(open(run, "rb").read()[:600])
+    assert archive.is_archive(run)
+    assert not any(archive.is_archive(p) for p in (text, foreign, truncated, tmp_path / "missing.h5"))
