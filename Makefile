@@ -4,13 +4,19 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install run test test-slow figures hard bench studies clean
+.PHONY: install run test test-slow figures hard bench studies docs config-reference clean
 
 $(STAMP): pyproject.toml
 	$(PY) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
 	touch $(STAMP)
+
+DOCS_STAMP := $(VENV)/.installed-docs
+
+$(DOCS_STAMP): $(STAMP)
+	$(BIN)/pip install --quiet -e '.[test,docs]'
+	touch $(DOCS_STAMP)
 
 install: $(STAMP)
 
@@ -38,5 +44,13 @@ studies: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/dedae bench -o outputs/bench
 
+# the site (outputs/site) with warnings as errors; docs/config.md is generated from the config schema
+docs: $(DOCS_STAMP)
+	$(BIN)/python -m dedae.io.reference --check docs/config.md
+	$(BIN)/mkdocs build --strict
+
+config-reference: $(STAMP)
+	$(BIN)/python -m dedae.io.reference docs/config.md
+
 clean:
-	rm -rf $(VENV) outputs/*.h5 outputs/figures
+	rm -rf $(VENV) outputs/*.h5 outputs/figures outputs/site

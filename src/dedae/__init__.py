@@ -9,7 +9,12 @@ Notebook use::
 Nothing heavy is imported until one of these is called.
 """
 
+import logging as _logging
+
 from dedae.version import __version__
+
+# a library logs, the application configures: silent unless the caller (or ``dedae -v``) sets up logging
+_logging.getLogger("dedae").addHandler(_logging.NullHandler())
 
 __all__ = ["__version__", "run", "load", "load_config", "info"]
 

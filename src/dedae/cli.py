@@ -1,5 +1,7 @@
 """The ``dedae`` command line: run | info | equilibria | plot | sweep | bench (docs/cli.md).
 
+Every command takes ``-v`` (more on stderr, through the ``dedae`` loggers) and ``-q`` (errors only).
+
 Exit codes: 0 finished (complete, or stopped by a configured event), 1 the solver failed (archive still written),
 2 invalid input (one ``dedae: error: ...`` line on stderr, nothing written), 130 interrupted (SIGINT/SIGTERM;
 the archive holds what was computed, status ``interrupted``).
@@ -9,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import math
 import os
 import signal
@@ -20,6 +23,8 @@ from dedae.io.config import ConfigError, load_config
 from dedae.studies.progress import Progress, isatty
 
 EXIT_OK, EXIT_FAILED, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+log = logging.getLogger("dedae")
 
 
 class UsageError(Exception):
@@ -36,6 +41,31 @@ class _Parser(argparse.ArgumentParser):
 def _error(msg: str) -> int:
     print("dedae: error: " + " ".join(str(msg).split()), file=sys.stderr)
     return EXIT_INPUT
+
+
+class _StderrHandler(logging.Handler):
+    """Writes to whatever ``sys.stderr`` is at the time (the tests swap it), one ``dedae: <level>: ...`` line."""
+
+    def emit(self, record):
+        try:
+            sys.stderr.write(f"dedae: {record.levelname.lower()}: {' '.join(self.format(record).split())}\n")
+        except Exception:  # pragma: no cover (a closed stderr)
+            pass
+
+
+def configure_logging(verbose: int = 0, quiet: bool = False) -> None:
+    """The ``dedae`` loggers' level from ``-v`` (info; ``-vv`` debug) and ``-q`` (errors only); warnings by
+    default. Called once per command; the library itself never configures logging."""
+    if quiet:
+        level = logging.ERROR
+    else:
+        level = {0: logging.WARNING, 1: logging.INFO}.get(verbose, logging.DEBUG)
+    for h in list(log.handlers):
+        if isinstance(h, _StderrHandler):
+            log.removeHandler(h)
+    log.addHandler(_StderrHandler())
+    log.setLevel(level)
+    log.propagate = False
 
 
 def exit_code(status: str) -> int:
@@ -129,10 +159,11 @@ def cmd_run(args) -> int:
     prov = {"command": " ".join(["dedae", *args._argv]),
             "config_file": cfg.source, "overrides": [str(o) for o in (args.set or [])], "cwd": os.getcwd()}
     stop = _StopFlag().install()
-    progress = Progress(enabled=not args.quiet and isatty(sys.stderr), tty=True)  # runs show progress on a terminal only
+    # progress on a terminal; with -v also into a log or batch output (a line per tenth of the run)
+    tty = isatty(sys.stderr)
+    progress = Progress(enabled=not args.quiet and (tty or args.verbose > 0), tty=tty)
     try:
-        result = job.run_to_archive(cfg, path, prov, progress=progress, should_stop=stop,
-                                    warn=lambda text: print(f"dedae: warning: {text}", file=sys.stderr))
+        result = job.run_to_archive(cfg, path, prov, progress=progress, should_stop=stop, warn=log.warning)
     except job.FinalWriteError as e:  # disk full, folder removed or made read-only during the run: no traceback
         kept = " (the file already there, e.g. a checkpoint, is left as it was)" if os.path.exists(path) else ""
         print(f"dedae: error: {path}: archive not written ({e.strerror or e}){kept}; the run ended "
@@ -172,9 +203,53 @@ def _fmt(v, spec=".6g") -> str:
     return str(v)
 
 
+def _study_summary(table) -> dict:
+    from dedae.io.archive import json_safe
+
+    a = table.attrs
+    return json_safe({"kind": "study", "name": table.name, "varied": table.varied, "cases": len(table.rows),
+                      "status": table.status_counts(), "dedae_version": str(a.get("dedae_version", "")),
+                      "updated": str(a.get("updated", "")), "wall_s": a.get("wall_s"), "rows": table.rows})
+
+
+STUDY_COLUMNS = ("status", "critical_kind", "critical_phi", "snap_t", "hoop_t", "short_limit_phi",
+                 "long_limit_phi")
+
+
+def _study_info(args, sweep) -> int:
+    """``dedae info STUDY/study.h5``: the study's table, one line per case."""
+    table = sweep.read_study(args.archive)
+    d = _study_summary(table)
+    if args.json:
+        print(json.dumps(d, allow_nan=False))
+        return EXIT_OK
+    counts = ", ".join(f"{n} {k}" for k, n in sorted(d["status"].items()))
+    wall = f", {_fmt(float(d['wall_s']), '.3g')} s" if isinstance(d["wall_s"], (int, float)) else ""
+    lines = [f"{args.archive}",
+             f"  study: {d['name']}   cases: {d['cases']} ({counts})",
+             f"  varied: {', '.join(d['varied']) or '-'}",
+             f"  updated: {d['updated']} by dedae {d['dedae_version']}{wall}"]
+    cols = ("role", *table.varied, *(c for c in STUDY_COLUMNS if table.rows and c in table.rows[0]))
+
+    def cell(v):
+        if isinstance(v, float):
+            return "-" if not math.isfinite(v) else format(v, ".5g")
+        return str(v).split(" (", 1)[0][:40] or "-"
+
+    rows = [[cell(r.get(c)) for c in cols] for r in table.rows]
+    w = [max(len(c), *(len(r[i]) for r in rows)) if rows else len(c) for i, c in enumerate(cols)]
+    lines.append("  " + "  ".join(c.ljust(w[i]) for i, c in enumerate(cols)))
+    lines += ["  " + "  ".join(x.ljust(w[i]) for i, x in enumerate(r)) for r in rows]
+    print("\n".join(line.rstrip() for line in lines))
+    return EXIT_OK
+
+
 def cmd_info(args) -> int:
     from dedae.io import archive
+    from dedae.studies import sweep
 
+    if sweep.is_study_table(args.archive):
+        return _study_info(args, sweep)
     d = archive.info(args.archive)
     if args.json:
         print(json.dumps(d, allow_nan=False))
@@ -244,16 +319,24 @@ def cmd_equilibria(args) -> int:
 
 def cmd_plot(args) -> int:
     from dedae.io import archive
+    from dedae.studies import sweep
 
-    archive.info(args.archive)  # damaged or missing archive: exit 2 before anything is written
+    study = sweep.read_study(args.archive) if sweep.is_study_table(args.archive) else None
+    if study is None:
+        archive.info(args.archive)  # damaged or missing archive: exit 2 before anything is written
     outdir = args.output
     if not outdir:
         stem = os.path.splitext(os.path.basename(args.archive))[0]
         outdir = os.path.join(os.path.dirname(args.archive), f"{stem}_plots")
     check_output_dir(outdir, "-o")
 
-    plots = _lazy("dedae.plots.results", "plotting")
-    for p in plots.plot_archive(args.archive, outdir):
+    if study is not None:  # a study's table: its critical-voltage figures
+        paths = _lazy("dedae.plots.study", "plotting").plot_study(study.rows, study.varied, outdir)
+        if not paths:
+            log.warning(f"{args.archive}: no case has a critical voltage yet; no study figure drawn")
+    else:
+        paths = _lazy("dedae.plots.results", "plotting").plot_archive(args.archive, outdir)
+    for p in paths:
         print(p)
     return EXIT_OK
 
@@ -353,37 +436,47 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"dedae {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
+    common = argparse.ArgumentParser(add_help=False)  # every command: how much it tells on stderr
+    common.add_argument("-v", "--verbose", action="count", default=0,
+                        help="say more on stderr: what runs and how it ends (-vv: solver details); with -v a "
+                             "run's progress is shown also when stderr is not a terminal")
+    common.add_argument("-q", "--quiet", action="store_true",
+                        help="errors only on stderr (no progress, no warnings); run and sweep print no summary")
 
-    r = sub.add_parser("run", help="run a YAML scene and write its HDF5 archive")
+    def command(name, **kw):
+        return sub.add_parser(name, parents=[common], **kw)
+
+    r = command("run", help="run a YAML scene and write its HDF5 archive")
     r.add_argument("config", metavar="CONFIG", help="scene file (YAML)")
-    r.add_argument("-o", "--output", metavar="ARCHIVE", help="archive path (default: output.archive); an existing dedae archive there is replaced, any "
+    r.add_argument("-o", "--output", metavar="ARCHIVE",
+                   help="archive path (default: output.archive); an existing dedae archive there is replaced, any "
                         "other existing file (e.g. the config itself) is refused")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="override a config key; VALUE is YAML (repeatable)")
-    r.add_argument("--quiet", "-q", action="store_true", help="no progress, no summary")
     r.set_defaults(func=cmd_run)
 
-    i = sub.add_parser("info", help="summarise an archive")
-    i.add_argument("archive", metavar="ARCHIVE")
-    i.add_argument("--json", action="store_true", help="one JSON object (docs/cli.md)")
+    i = command("info", help="summarise an archive, or a study's study.h5")
+    i.add_argument("archive", metavar="ARCHIVE", help="a run's archive (.h5) or a study's study.h5")
+    i.add_argument("--json", action="store_true", help="one JSON object instead of the text summary")
     i.set_defaults(func=cmd_info)
 
-    e = sub.add_parser("equilibria", help="all equilibria at a pressure and voltage (pressure control)")
-    e.add_argument("--phi", type=_float, required=True)
-    e.add_argument("--p", type=_float, required=True)
-    e.add_argument("--k", type=_float, default=None)
-    e.add_argument("--jlim", type=_float, default=None)
-    e.add_argument("--limit", choices=("short", "long"), default="short")
-    e.add_argument("--cells", type=_int, default=None)
-    e.add_argument("--json", action="store_true")
+    e = command("equilibria", help="all equilibria at a pressure and voltage (pressure control)")
+    e.add_argument("--phi", type=_float, required=True, help="voltage phi = Phi / (H sqrt(mu/eps))")
+    e.add_argument("--p", type=_float, required=True, help="gauge pressure p R / (mu H), held")
+    e.add_argument("--k", type=_float, default=None, help="equilibrium-spring share (default: material.k)")
+    e.add_argument("--jlim", type=_float, default=None, help="Gent limit (default: material.jlim)")
+    e.add_argument("--limit", choices=("short", "long"), default="short",
+                   help="short: xi = 1 (instant response); long: xi = l (relaxed)")
+    e.add_argument("--cells", type=_int, default=None, help="cells in X (default: numerics.cells)")
+    e.add_argument("--json", action="store_true", help="a JSON list sorted by V instead of the table")
     e.set_defaults(func=cmd_equilibria)
 
-    pl = sub.add_parser("plot", help="the figures that fit an archive's analysis")
-    pl.add_argument("archive", metavar="ARCHIVE")
+    pl = command("plot", help="the figures that fit an archive's analysis, or a study's study.h5")
+    pl.add_argument("archive", metavar="ARCHIVE", help="a run's archive (.h5) or a study's study.h5")
     pl.add_argument("-o", "--output", metavar="DIR", help="output folder (default: <archive stem>_plots)")
     pl.set_defaults(func=cmd_plot)
 
-    sw = sub.add_parser("sweep", help="a parameter study on dask.distributed: one archive per case, a table")
+    sw = command("sweep", help="a parameter study on dask.distributed: one archive per case, a table")
     sw.add_argument("study", metavar="STUDY", help="study file (YAML): base scene, keys to vary")
     sw.add_argument("--workers", type=_int, default=None, help="LocalCluster worker processes (default: cores)")
     sw.add_argument("--scheduler", metavar="ADDRESS", default=None,
@@ -395,12 +488,12 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--force", action="store_true", help="recompute every case, complete or not")
     sw.add_argument("--list", action="store_true", help="list the cases and their state; compute nothing")
     sw.add_argument("--no-plots", action="store_true", help="no figures")
-    sw.add_argument("--quiet", "-q", action="store_true", help="no progress, no summary")
     sw.set_defaults(func=cmd_sweep)
 
-    b = sub.add_parser("bench", help="work-precision study of scene S1 (speed against error)")
+    b = command("bench", help="work-precision study of scene S1 (speed against error)")
     b.add_argument("--quick", action="store_true", help="a coarse ladder (about a minute)")
-    b.add_argument("-o", "--output", metavar="DIR", default="outputs/bench")
+    b.add_argument("-o", "--output", metavar="DIR", default="outputs/bench",
+                   help="folder for summary.md, the CSV tables and plots (default: outputs/bench)")
     b.add_argument("--sweep", metavar="STUDY", default=None,
                    help="instead: a study on 1 and 2 workers (ratio) and the sweep's per-case overhead")
     b.set_defaults(func=cmd_bench)
@@ -414,6 +507,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         args._argv = argv
+        configure_logging(args.verbose, args.quiet)
         return int(args.func(args))
     except SystemExit as e:  # --help, --version
         return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_INPUT)

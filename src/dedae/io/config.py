@@ -21,7 +21,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 import yaml
 
-__all__ = ["DEFAULTS", "Config", "ConfigError", "load_config", "parse_yaml", "dump_yaml"]
+__all__ = ["DEFAULTS", "SCHEMA", "Key", "Config", "ConfigError", "load_config", "parse_yaml", "dump_yaml"]
 
 #: Every config key with its default (docs/config.md lists them all).
 DEFAULTS: dict[str, Any] = {
@@ -361,7 +361,7 @@ def num(lo=None, hi=None, lo_open=False, hi_open=False, allowed="", nullable=Fal
         if v is None and nullable:
             return None
         return _number(key, v, allowed + (" or null" if nullable else ""), lo, hi, lo_open, hi_open, integer)
-    check.allowed = allowed
+    check.allowed = allowed + (" or null" if nullable else "")
     return check
 
 
@@ -376,6 +376,8 @@ def choice(*options):
                 hint = f" (did you mean '{close[0]}'?)" if close else ""
             raise ConfigError(key, f"{_show(v)} is not an option{hint}", allowed)
         return v
+    check.allowed = allowed
+    check.options = options
     return check
 
 
@@ -464,49 +466,124 @@ def _pos(allowed="a number > 0", nullable=False):
     return num(0, lo_open=True, allowed=allowed, nullable=nullable)
 
 
-#: dotted key -> check(key, value) -> normalised value
-CHECKS: dict[str, Callable] = {
-    "name": _name,
-    "analysis": choice("transient", "quasistatic", "curve"),
-    "material.jlim": num(3, lo_open=True, allowed="a number > 3"),
-    "material.k": num(0, 1, allowed="a number in [0, 1]"),
-    "material.branches": _branches,
-    "air.control": choice("fixed", "pressure"),
-    "air.p0": _pos(),
-    "air.chamber_volume": num(1e-3, allowed="a number >= 1e-3 (in R^3; the bulge itself is of order 1)"),
-    "air.p_atm": num(0, 1e6, lo_open=True,
-                     allowed="a number in (0, 1e6] (the atmosphere in units of mu H / R; 100 in the paper)"),
-    "air.pressure": _pos("a number > 0 (null: air.p0)", nullable=True),
-    "air.adiabatic_exponent": num(1, 5, allowed="a number in [1, 5] (1: isothermal, 1.4: adiabatic air)"),
-    "voltage.program": choice("constant", "ramp", "table"),
-    "voltage.phi": num(0, PHI_MAX, allowed=PHI_ALLOWED),
-    "voltage.rate": _pos(),
-    "voltage.table": _table,
-    "voltage.phi_end": num(0, PHI_MAX, allowed=PHI_ALLOWED, nullable=True),
-    "curve.limit": choice("short", "long"),
-    "curve.p_max": _pos(),
-    "curve.V_max": _pos(),
-    "curve.points": num(2, 10_000_000, allowed="an integer >= 2", integer=True),
-    "time.t_end": _pos(),
-    "time.outputs": _outputs,
-    "numerics.cells": num(4, MAX_CELLS, allowed=f"an integer in [4, {MAX_CELLS}]", integer=True),
-    "numerics.rtol": num(0, 0.1, lo_open=True, hi_open=True, allowed="a number in (0, 0.1)"),
-    "numerics.atol": _pos(),
-    "numerics.grid": choice("graded", "uniform"),
-    "numerics.grading": num(0, allowed="a number >= 0 (0: uniform)"),
-    "numerics.linear_solver": choice("sparse", "dense", "band"),
-    "numerics.accuracy": num(0, 0.1, lo_open=True, hi_open=True, allowed="a number in (0, 0.1)", nullable=True),
-    "numerics.max_steps": num(1, allowed="an integer > 0", integer=True),
-    "events.snap_through": choice("jump", "stop"),
-    "events.hoop_compression": choice("record", "stop"),
-    "events.breakdown_field": _pos("a number > 0", nullable=True),
-    "events.gent_lock": choice("stop", "record"),
-    "events.gent_lock_fraction": num(0, 1, lo_open=True, hi_open=True, allowed="a number in (0, 1)"),
-    "events.runaway_V": _pos(),
-    "events.critical": choice("record", "stop"),
-    "output.archive": _archive,
-    "output.flush_seconds": _pos(),
+_name.allowed = "a non-empty name without '/' (used for the archive file name)"
+_archive.allowed = "a path to an .h5 file, or null for outputs/<name>.h5"
+_branches.allowed = "null or a list of {share: (0, 1], jlim: > 3, tau: > 0}"
+_table.allowed = f"null or a list of [t, phi] pairs with strictly increasing t >= 0 and 0 <= phi <= {PHI_MAX:g}"
+_outputs.allowed = "an integer >= 2 (uniform from 0 to time.t_end) or a list of increasing times in [0, time.t_end]"
+
+
+# Units of the dimensionless variables (R: undeformed radius, H: undeformed thickness, mu: shear modulus,
+# eps: permittivity, t_v: the paper's viscous time eta / ((1 - k) mu), eq. 2.14).
+PRESSURE, VOLUME, VOLTAGE, TIME = "mu H / R", "R^3", "H sqrt(mu/eps)", "t_v"
+NONE = "1"
+
+
+@dataclass(frozen=True)
+class Key:
+    """One config key of the schema: its check, unit and meaning (the config reference, docs/config.md, is
+    generated from these and :data:`DEFAULTS`, so it cannot drift from what the code accepts)."""
+
+    check: Callable
+    unit: str
+    description: str
+
+    @property
+    def allowed(self) -> str:
+        return getattr(self.check, "allowed", "")
+
+
+#: dotted key -> Key (check(key, value) -> normalised value, unit, description); the order is the reference's
+SCHEMA: dict[str, Key] = {
+    "name": Key(_name, "-", "scene name; names the archive outputs/<name>.h5 (default: the config file's stem, or "
+                            "'run' for a mapping)"),
+    "analysis": Key(choice("transient", "quasistatic", "curve"), "-",
+                    "transient: the viscoelastic balloon in time (the DAE on IDA); quasistatic: a voltage path of "
+                    "equilibria without time (hyperelastic or frozen dashpots), with jumps at folds; curve: the "
+                    "p-V equilibrium curve at fixed phi, with stability"),
+    "material.jlim": Key(num(3, lo_open=True, allowed="a number > 3"), NONE,
+                         "Gent limit Jlim of the springs (paper eq. 2.8)"),
+    "material.k": Key(num(0, 1, allowed="a number in [0, 1]"), NONE,
+                      "share of the equilibrium spring alpha; 1 - k goes to the Maxwell branch (eq. 2.8); "
+                      "k = 1 is the hyperelastic membrane"),
+    "material.branches": Key(_branches, "share 1, jlim 1, tau t_v",
+                             "Maxwell branches {share, jlim, tau} replacing the one branch implied by k; shares "
+                             "must sum to 1 - k; tau is the branch's relaxation time"),
+    "air.control": Key(choice("fixed", "pressure"), "-",
+                       "fixed: a fixed amount of air in balloon and chamber (gas law, eq. 2.19); pressure: the "
+                       "pressure is held"),
+    "air.p0": Key(_pos(), PRESSURE, "gauge pressure of the instantaneous inflation at t = 0 (phi = 0, xi = 1)"),
+    "air.chamber_volume": Key(num(1e-3, allowed="a number >= 1e-3 (in R^3; the bulge itself is of order 1)"),
+                              VOLUME, "chamber volume Vc under the membrane (eq. 2.19)"),
+    "air.p_atm": Key(num(0, 1e6, lo_open=True,
+                         allowed="a number in (0, 1e6] (the atmosphere in units of mu H / R; 100 in the paper)"),
+                     PRESSURE, "atmospheric pressure p_atm (eq. 2.19)"),
+    "air.pressure": Key(_pos("a number > 0 (null: air.p0)", nullable=True), PRESSURE,
+                        "under air.control: pressure, the held gauge pressure (null: air.p0)"),
+    "air.adiabatic_exponent": Key(num(1, 5, allowed="a number in [1, 5] (1: isothermal, 1.4: adiabatic air)"),
+                                  NONE, "exponent kappa of (p + p_atm)(V + Vc)^kappa = const; 1 is the paper's "
+                                        "isothermal gas law (eq. 2.19)"),
+    "voltage.program": Key(choice("constant", "ramp", "table"), "-",
+                           "constant: voltage.phi applied at t = 0+ and held; ramp: phi = voltage.rate t (up to "
+                           "voltage.phi_end); table: piecewise linear through voltage.table"),
+    "voltage.phi": Key(num(0, PHI_MAX, allowed=PHI_ALLOWED), VOLTAGE, "the constant voltage phi"),
+    "voltage.rate": Key(_pos(), VOLTAGE + " / t_v", "ramp rate K of phi = K t"),
+    "voltage.table": Key(_table, "t: t_v, phi: " + VOLTAGE, "[[t, phi], ...] for voltage.program: table"),
+    "voltage.phi_end": Key(num(0, PHI_MAX, allowed=PHI_ALLOWED, nullable=True), VOLTAGE,
+                           "a ramp stops rising at this voltage (null: it rises until time.t_end)"),
+    "curve.limit": Key(choice("short", "long"), "-",
+                       "which elastic limit a curve or quasistatic path uses: short (xi = 1, the instant response) "
+                       "or long (xi = l, the relaxed response)"),
+    "curve.p_max": Key(_pos(), PRESSURE, "a traced curve ends above this pressure"),
+    "curve.V_max": Key(_pos(), VOLUME, "a traced curve ends above this volume"),
+    "curve.points": Key(num(2, 10_000_000, allowed="an integer >= 2", integer=True), NONE,
+                        "the most points a traced curve keeps"),
+    "time.t_end": Key(_pos(), TIME, "end of a transient run"),
+    "time.outputs": Key(_outputs, "count, or times in t_v",
+                        "stored output times: a count (uniform from 0 to time.t_end, both included) or a list of "
+                        "times; event instants are stored in addition"),
+    "numerics.cells": Key(num(4, MAX_CELLS, allowed=f"an integer in [4, {MAX_CELLS}]", integer=True), NONE,
+                          "N, the cells in X (second-order finite differences; picked by numerics.accuracy when "
+                          "that is set and cells is not)"),
+    "numerics.rtol": Key(num(0, 0.1, lo_open=True, hi_open=True, allowed="a number in (0, 0.1)"), NONE,
+                         "IDA's relative tolerance"),
+    "numerics.atol": Key(_pos(), NONE, "IDA's absolute tolerance (the states are of order 1)"),
+    "numerics.grid": Key(choice("graded", "uniform"), "-", "cells in X: graded towards the pole, or uniform"),
+    "numerics.grading": Key(num(0, allowed="a number >= 0 (0: uniform)"), NONE,
+                            "pole refinement g of the graded grid: the edge cell is e^g times the pole cell"),
+    "numerics.linear_solver": Key(choice("sparse", "dense", "band"), "-",
+                                  "IDA's linear solver: sparse (SuperLU_MT, O(N) memory), dense or band"),
+    "numerics.accuracy": Key(num(0, 0.1, lo_open=True, hi_open=True, allowed="a number in (0, 0.1)",
+                                 nullable=True), NONE,
+                             "a requested relative error in V: picks numerics.cells, rtol and atol where those "
+                             "are not set explicitly (null: the keys' own defaults)"),
+    "numerics.max_steps": Key(num(1, allowed="an integer > 0", integer=True), NONE,
+                              "a transient run taking more IDA steps ends 'failed'"),
+    "events.snap_through": Key(choice("jump", "stop"), "-",
+                               "at a fold: jump (land on the stable state of lower potential and go on) or stop"),
+    "events.hoop_compression": Key(choice("record", "stop"), "-",
+                                   "the hoop stress sigma2 turning compressive somewhere (wrinkling onset): "
+                                   "record or stop"),
+    "events.breakdown_field": Key(_pos("a number > 0", nullable=True), "sqrt(mu/eps)",
+                                  "a true field E = phi l1 l2 (phi over the deformed thickness) above this "
+                                  "anywhere ends the run (null: none)"),
+    "events.gent_lock": Key(choice("stop", "record"), "-",
+                            "reaching events.gent_lock_fraction of the Gent limit: stop or record"),
+    "events.gent_lock_fraction": Key(num(0, 1, lo_open=True, hi_open=True, allowed="a number in (0, 1)"), NONE,
+                                     "the fraction I/Jlim that counts as the Gent lock"),
+    "events.runaway_V": Key(_pos(), VOLUME,
+                            "a snap or inflation with no stable landing below this volume is a runaway"),
+    "events.critical": Key(choice("record", "stop"), "-",
+                           "ramps: stop ends the run once its critical voltage is settled (a snap, or a growth "
+                           "episode past its peak)"),
+    "output.archive": Key(_archive, "-", "the HDF5 archive's path (null: outputs/<name>.h5); an existing dedae "
+                                         "archive there is replaced, any other file is refused"),
+    "output.flush_seconds": Key(_pos(), "s (wall clock)", "a long run writes its archive at most this often, "
+                                                          "status 'interrupted', so a killed run keeps its work"),
 }
+
+#: dotted key -> check(key, value) -> normalised value
+CHECKS: dict[str, Callable] = {key: k.check for key, k in SCHEMA.items()}
 
 
 def _all_paths(tree=DEFAULTS, prefix="") -> list[str]:

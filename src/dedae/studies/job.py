@@ -8,6 +8,7 @@ what was computed, and once more at the end with the run's own status.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import time
 from typing import Callable
 
@@ -15,6 +16,8 @@ from dedae.analyses.observer import SILENT, Observer
 from dedae.analyses.result import Result
 from dedae.io import archive
 from dedae.studies.progress import Progress
+
+log = logging.getLogger(__name__)
 
 
 class FinalWriteError(OSError):
@@ -58,6 +61,7 @@ class JobObserver(Observer):
             return
         try:
             self.write(dataclasses.replace(partial(), status="interrupted"))
+            log.debug("checkpoint written")
         except Exception as e:  # a failing checkpoint must not kill the run; the final write will report
             if self.warn is not None and not self.warned:
                 self.warn(f"checkpoint not written ({e})")
@@ -78,9 +82,18 @@ def run_to_archive(cfg, path: str, provenance: dict, progress: Progress | None =
         archive.write(result, path, cfg.yaml, provenance)
 
     observer = JobObserver(write, float(cfg.get("output.flush_seconds")), progress, should_stop, warn)
+    log.info(f"run {cfg.name}: {cfg.get('analysis')}, {cfg.get('numerics.cells')} cells, rtol "
+             f"{cfg.get('numerics.rtol'):g}, {cfg.get('numerics.linear_solver')} solver -> {path}")
+    t0 = time.monotonic()
     result = run_config(cfg, observer)
     if observer.should_stop() and not str(result.status).startswith(("failed", "interrupted")):
         result = dataclasses.replace(result, status="interrupted")
+    solver = result.solver
+    steps = f", {solver.steps} solver steps" if solver is not None and solver.steps else ""
+    log.info(f"run {cfg.name}: {result.status} after {time.monotonic() - t0:.3g} s{steps}, "
+             f"{len(result.events)} events")
+    for e in result.events:
+        log.debug(f"event {e.kind} at t = {e.t:.6g}, phi = {e.phi:.6g}")
     try:
         write(result)
     except OSError as e:

@@ -28,6 +28,7 @@ import hashlib
 import io
 import itertools
 import json
+import logging
 import math
 import os
 import time
@@ -38,6 +39,8 @@ from typing import Any, Iterable
 import numpy as np
 
 from dedae.io.config import Config, ConfigError, dump_yaml, load_config, read_file
+
+log = logging.getLogger(__name__)
 
 STUDY_KEYS = ("name", "base", "set", "vary", "zip", "limits", "folder")
 FINAL_PREFIXES = ("complete", "stopped", "failed")
@@ -427,6 +430,59 @@ def read_table(path: str) -> list[dict]:
     return [{c: data[c][i] for c in cols} for i in range(n)]
 
 
+@dataclass(frozen=True)
+class StudyTable:
+    """A study's table read back from its ``study.h5``: the study's name, the varied keys (in the table's
+    column order), one dict per case, and the file's attributes (``study_yaml``, ``dedae_version``,
+    ``updated``, ``cases``, ``runs``, ``wall_s``)."""
+
+    path: str
+    name: str
+    varied: list
+    rows: list
+    attrs: dict
+
+    def status_counts(self) -> dict:
+        """How many cases have each status (``failed: ...`` and ``error: ...`` counted by their word)."""
+        out: dict[str, int] = {}
+        for r in self.rows:
+            word = str(r["status"]).split(":", 1)[0]
+            out[word] = out.get(word, 0) + 1
+        return out
+
+
+def is_study_table(path) -> bool:
+    """True when ``path`` is a study table written by :func:`write_table` (an HDF5 file with a ``study_yaml``
+    attribute and a ``cases`` group); never raises."""
+    try:
+        import h5py
+
+        with h5py.File(os.fspath(path), "r") as f:
+            return "study_yaml" in f.attrs and "cases" in f and "columns" in f["cases"].attrs
+    except Exception:
+        return False
+
+
+def read_study(path) -> StudyTable:
+    """The :class:`StudyTable` of a ``study.h5``; an unreadable file is an ArchiveError naming it."""
+    import h5py
+
+    from dedae.io.archive import ArchiveError
+
+    path = os.fspath(path)
+    try:
+        rows = read_table(path)
+        with h5py.File(path, "r") as f:
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v.item() if hasattr(v, "item") else v)
+                     for k, v in f.attrs.items()}
+            cols = json.loads(f["cases"].attrs["columns"])
+    except Exception as e:
+        reason = str(e).splitlines()[0][:200] if str(e).strip() else type(e).__name__
+        raise ArchiveError(f"{path}: damaged or not a study table ({reason})") from None
+    varied = cols[1:cols.index("role")] if "role" in cols else []
+    return StudyTable(path=path, name=str(attrs.get("name", "")), varied=varied, rows=rows, attrs=attrs)
+
+
 # =========================================================================================== execution
 @dataclass
 class Outcome:
@@ -475,6 +531,7 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
         stale = False
 
     flush()
+    log.info(f"study {study.name}: {len(study.cases)} cases, {len(skipped)} already complete, {len(todo)} to run")
     if not todo:
         out.wall_s = time.perf_counter() - t0
         return out
@@ -509,6 +566,7 @@ def execute(study: Study, client=None, workers: int | None = None, scheduler: st
             if str(row.get("status", "")).startswith("error"):
                 out.errors.append(c.key)
             rows[c.key] = row
+            log.info(f"case {c.key} ({c.role}): {row.get('status', '?')}")
             stale = True
             out.computed.append(c.key)
             done += 1
