@@ -11,6 +11,9 @@ import time
 
 #: a job shorter than this shows no progress
 PROGRESS_AFTER_S = 2.0
+#: no estimate before this share of the work is done (a run's first IDA steps, at t ~ 1e-8 after seconds of
+#: inflation, would extrapolate to years)
+ESTIMATE_AFTER = 0.01
 
 
 def isatty(stream) -> bool:
@@ -29,8 +32,8 @@ def _duration(s: float) -> str:
 
 
 class Progress:
-    """``update(done, total, text)`` shows ``text`` with the elapsed time and, once some of the work is done,
-    an estimate of the time left (linear in ``done``)."""
+    """``update(done, total, text)`` shows ``text`` with the elapsed time and, once ``ESTIMATE_AFTER`` of the
+    work is done, an estimate of the time left (linear in ``done``)."""
 
     def __init__(self, enabled: bool = True, stream=None, after_s: float | None = None, tty: bool | None = None):
         self.stream = sys.stderr if stream is None else stream
@@ -47,7 +50,7 @@ class Progress:
     def line(self, done: float, total: float, text: str) -> str:
         el = self.elapsed()
         eta = ""
-        if 0 < done < total:
+        if 0 < done < total and done >= ESTIMATE_AFTER * total:
             eta = f", about {_duration(el / done * (total - done))} to go"
         return f"{text}  [{_duration(el)}{eta}]"
 

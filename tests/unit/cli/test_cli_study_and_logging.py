@@ -125,7 +125,8 @@ def test_progress_estimate_is_linear_in_the_work_done(monkeypatch):
     monkeypatch.setattr(progress_mod.time, "monotonic", lambda: next(clock))
     p = progress_mod.Progress(enabled=True, tty=False)
     assert p.line(2.5, 10.0, "t = 2.5 / 10") == "t = 2.5 / 10  [30 s, about 90 s to go]"
-    clock2 = iter([0.0, 600.0])
+    clock2 = iter([0.0, 600.0, 600.0])
     monkeypatch.setattr(progress_mod.time, "monotonic", lambda: next(clock2))
     p = progress_mod.Progress(enabled=True, tty=False)
     assert p.line(10.0, 10.0, "done") == "done  [10 min]"  # finished: no estimate
+    assert p.line(1e-8, 10.0, "t = 1e-08 / 10") == "t = 1e-08 / 10  [10 min]"  # too early to extrapolate
