@@ -1,0 +1,3 @@
+from dedae.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,301 @@
+"""analysis: transient: the viscoelastic balloon in time, a short driver over named steps.
+
+inflate -> switch the voltage on (at frozen dashpots, with its jumps) -> segments of IDA
+(:class:`dedae.transient.segment.Segment`) until the end time. Each segment ends for a reason, and the reason
+has a handler: a state event (record, or stop), a fold (land on the next stable state and restart), a solver
+failure (at the edge of slack it is the slack event), or the end. Progress, checkpoints and stop requests go
+through the run's :class:`~dedae.analyses.observer.Observer`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dedae.analyses.critical import critical_from_history, settled_critical
+from dedae.analyses.inflation import Inflated, InflationFailed, inflate_scene, inflation_failed, no_landing, \
+    note_inflation
+from dedae.analyses.observer import SILENT, Observer
+from dedae.analyses.quasistatic import run_quasistatic
+from dedae.analyses.recorder import Recorder, gas_info, zero_dashpots
+from dedae.analyses.result import Event, Result
+from dedae.discrete.membrane import Membrane
+from dedae.model.material import InadmissibleState
+from dedae.static.continuation import fold_by_extrapolation, follow_voltage
+from dedae.static.descent import land
+from dedae.static.errors import NoConvergence
+from dedae.static.newton import polish
+from dedae.static.problem import EquilibriumProblem
+from dedae.static.stability import equilibrium_state
+from dedae.transient import events as ev
+from dedae.transient.dae import BalloonDAE
+from dedae.transient.segment import EventFunction, Segment, Step
+
+#: an IDA failure with min sigma1 below this fraction of max sigma1 is the slack event (IDA stalls at its edge)
+SLACK_EDGE = 1e-4
+#: the fold event fires when the indicator falls to this fraction of its value at the segment's start
+FOLD_FRACTION = 0.05
+
+
+@dataclass
+class RunState:
+    """What a transient run carries from one segment to the next: the state at t, the next output to store,
+    the event values just before the latest jump (None: the run's start) and the fold threshold's fraction."""
+
+    t: float
+    q: np.ndarray
+    z1: np.ndarray
+    z2: np.ndarray
+    p: float
+    next_output: int = 0
+    before_start: np.ndarray | None = None
+    fold_fraction: float = FOLD_FRACTION
+
+
+def run_transient(scene, observer: Observer = SILENT) -> Result:
+    """Run a viscoelastic scene in time (a hyperelastic one goes to the quasi-static path)."""
+    if scene.material.n_branches == 0:
+        return run_quasistatic(scene, observer)
+    mem = Membrane(scene.grid, scene.material)
+    try:
+        inflated = inflate_scene(scene, mem)
+    except InflationFailed as exc:
+        return inflation_failed(scene, mem, exc)
+    return TransientRun(scene, mem, inflated, observer).execute()
+
+
+class TransientRun:
+    """One transient run: its scene, membrane, gas, recorder and state; :meth:`execute` is the driver."""
+
+    def __init__(self, scene, mem: Membrane, inflated: Inflated, observer: Observer):
+        self.scene, self.mem, self.gas, self.observer = scene, mem, inflated.gas, observer
+        self.voltage = scene.voltage
+        self.rec = rec = Recorder(scene, mem, lambda p: inflated.gas)
+        rec.info.update(gas_info(scene.p0, inflated.V0, inflated.gas))
+        rec.info["program"] = scene.voltage.kind
+        note_inflation(rec, inflated.snaps)
+        if scene.material.k <= 0:
+            rec.info["long_time"] = ("no equilibrium spring (k = 0): the membrane is a fluid at long times and has "
+                                     "no long-time equilibrium; it creeps until the gas or the Gent lock stops it")
+        z1, z2 = zero_dashpots(mem)
+        self.state = RunState(0.0, inflated.q, z1, z2, float(inflated.gas.pressure(mem.volume(inflated.q))))
+        self.outputs = (np.asarray(scene.outputs, dtype=float) if len(scene.outputs)
+                        else np.linspace(0, scene.t_end, 201))
+        self.events = ev.event_table(scene.snap, scene.hoop, scene.gent_lock)
+        self.settings = ev.EventSettings(breakdown_field=scene.breakdown_field, lock_fraction=scene.lock_fraction)
+        rec.event_warm = self.settings.warm
+        self.dae: BalloonDAE | None = None
+
+    # ------------------------------------------------------------------------------------------- driver
+    def execute(self) -> Result:
+        ended = self.switch_on()
+        if ended is not None:
+            return ended
+        self.dae = BalloonDAE(self.mem, self.gas, self.voltage)
+        while self.state.t < self.scene.t_end * (1 - 1e-14):
+            ended = self.run_segment()
+            if ended is not None:
+                return ended
+        return self.rec.result("complete", critical=self.critical() if self.voltage.kind != "constant" else None)
+
+    def critical(self):
+        return critical_from_history(self.rec)
+
+    def end(self, status: str) -> Result:
+        return self.rec.result(status, critical=self.critical())
+
+    def store(self, t=None, phi=None) -> int:
+        s = self.state
+        t = s.t if t is None else t
+        return self.rec.store(t, s.q, s.z1, s.z2, s.p, self.voltage(t) if phi is None else phi)
+
+    # ------------------------------------------------------------------------------------------- steps
+    def switch_on(self) -> Result | None:
+        """The voltage phi(0+) applied at frozen dashpots (continuation with jumps), and the first output."""
+        s, rec, scene = self.state, self.rec, self.scene
+        phi0 = self.voltage(0.0)
+        if phi0 != 0.0:
+            self.store(0.0, 0.0)  # the inflated balloon before the voltage is switched on
+            try:
+                path = follow_voltage(EquilibriumProblem(self.mem, self.gas, 0.0, s.z1, s.z2), s.q, phi0,
+                                      V_max=scene.runaway_V)
+            except (NoConvergence, InadmissibleState) as exc:
+                kind, status = no_landing(exc, scene, "at switch-on")
+                rec.events.append(Event(kind, 0.0, phi0, {"reason": str(exc)}))
+                return rec.result(status)
+            s.q = path.q
+            for snap in path.snaps:
+                rec.record_snap(0.0, snap.phi, snap.before, snap.after, s.z1, s.z2, snap.state_before,
+                                snap.state_after)
+            s.p = float(self.gas.pressure(self.mem.volume(s.q)))
+        if scene.snap == "stop" and rec.events:
+            self.store(0.0, phi0)
+            if all(e.data.get("stage") == "inflation" for e in rec.events):
+                return rec.result("stopped: snap_through (during the inflation)")
+            return rec.result("stopped: snap_through")
+        if self.outputs[0] <= 0.0:
+            self.store(0.0, phi0)
+            s.next_output = 1
+        return None
+
+    def run_segment(self) -> Result | None:
+        """One IDA segment from the current state to its end; the Result if the run ends, None to go on."""
+        s, dae = self.state, self.dae
+        y0 = dae.pack(s.q, s.z1, s.z2, s.p)
+        yp0 = dae.consistent_yp(s.t, y0)
+        vals0, lam0, ct0 = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, self.voltage(s.t), self.settings)
+        # IDA only sees crossings inside a segment: one made by the switch-on or by a jump is checked here
+        ended = self.on_state_events(ev.crossed(s.before_start, vals0), ct0)
+        if ended is not None:
+            return ended
+        self.settings.fold_threshold = s.fold_fraction * max(lam0, 0.0)
+        # stop requests are honoured before a solver exists or after it has stepped: a SuperLU_MT solver
+        # freed before its first step (no factorisation yet) crashes the interpreter (sksundae 1.2)
+        if self.observer.should_stop():
+            return self.end("interrupted")
+        segment = Segment(dae, EventFunction(dae, self.settings), self.scene.rtol, self.scene.atol,
+                          self.scene.linear_solver, s.t, y0, yp0, self.scene.t_end, self.voltage.breakpoints())
+        try:
+            return self.integrate_segment(segment)
+        finally:
+            self.rec.close_segment()
+
+    def integrate_segment(self, segment: Segment) -> Result | None:
+        """Step IDA until the segment ends: the Result if the run ends there, None when it restarts."""
+        s, rec, scene = self.state, self.rec, self.scene
+        first = True
+        while True:
+            if not first and self.observer.should_stop():
+                return self.end("interrupted")
+            if not first and rec.steps >= scene.max_steps:
+                return self.end(f"failed: more than {scene.max_steps} steps")
+            first = False
+            step = segment.advance()
+            rec.seg_nfev, rec.seg_njev = step.nfev, step.njev
+            if step.failed:
+                return self.on_failure(step)
+            if step.repeat:
+                continue
+            ended = self.take_step(step, segment)
+            if ended is not None:
+                return ended
+            if not step.at_event:
+                if s.t >= scene.t_end * (1 - 1e-14):
+                    return None
+                continue
+            _, lam, ct = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, self.voltage(s.t), self.settings)
+            ended = self.on_state_events(step.fired, ct)
+            if ended is not None:
+                return ended
+            if step.fired[ev.FOLD] != 0:
+                return self.on_fold(step, segment, lam)
+
+    def take_step(self, step: Step, segment: Segment) -> Result | None:
+        """Accept an IDA step: the state, the step history, progress and checkpoints, the outputs inside the
+        step; the Result when a ramp's critical voltage is settled and the scene stops there."""
+        s, rec, mem, voltage = self.state, self.rec, self.mem, self.voltage
+        rec.steps += 1
+        s.t = step.t
+        s.q, s.z1, s.z2 = (np.array(a) for a in self.dae.split(step.y))
+        s.p = self.dae.pressure_of(s.t, step.y)
+        rec.record_step(s.t, mem.volume(s.q), mem.pole_stretch(s.q), voltage(s.t))
+        self.observer.step(s.t, self.scene.t_end, len(rec.events))
+        self.observer.checkpoint(lambda: rec.result("interrupted"))
+        ended = self.store_outputs(step, segment)
+        segment.accept(step)
+        return ended
+
+    def store_outputs(self, step: Step, segment: Segment) -> Result | None:
+        """Store the output times up to the step's end (interpolated inside the step, then polished)."""
+        s, rec, voltage, outputs = self.state, self.rec, self.voltage, self.outputs
+        eps_t = 1e-12 * max(1.0, s.t)
+        watch_critical = self.scene.stop_at_critical and voltage.kind != "constant"
+        while s.next_output < len(outputs) and outputs[s.next_output] <= s.t + eps_t:
+            t_out = float(outputs[s.next_output])
+            if t_out >= s.t - eps_t:
+                rec.store(t_out, s.q, s.z1, s.z2, s.p, voltage(s.t))
+            else:
+                qi, a1, a2 = (np.array(a) for a in self.dae.split(segment.interpolate(step, t_out)))
+                # index 1: the shape and p are functions of the dashpot states; re-solve them at the
+                # interpolated xi, so that a stored state is an equilibrium on the gas line (the smooth xi
+                # interpolate far better than the shape)
+                qi = polish(EquilibriumProblem(self.mem, self.gas, voltage(t_out), a1, a2), qi)
+                rec.store(t_out, qi, a1, a2, float(self.gas.pressure(self.mem.volume(qi))), voltage(t_out))
+            s.next_output += 1
+            if watch_critical:  # at the step's first output: later ones cannot change the answer
+                watch_critical = False
+                crit = settled_critical(rec, voltage(s.t))
+                if crit is not None:
+                    return rec.result("stopped: critical voltage reached", critical=crit)
+        return None
+
+    # ------------------------------------------------------------------------------------------- handlers
+    def on_state_events(self, fired, cells) -> Result | None:
+        """Record the stress, field and lock events that fired (in the table's handling order); the Result
+        when one of them ends the run."""
+        s, rec = self.state, self.rec
+        phi = self.voltage(s.t)
+        for index in ev.HANDLING_ORDER:
+            crossing = fired[index]
+            if crossing == 0:
+                continue
+            spec = self.events[index]
+            rec.events.append(Event(spec.kind(crossing), s.t, phi, {"X": spec.locate(cells.kin, cells.resp,
+                                                                                      self.scene.grid.X_mid)}))
+            if spec.ends_run(crossing):
+                self.store()
+                return self.end(spec.stop_status)
+        return None
+
+    def on_failure(self, step: Step) -> Result:
+        """IDA failed. Where the meridional tension vanishes the shape equations degenerate and IDA can fail just
+        before the slack event's zero: a failure at the edge of slack is that event."""
+        s = self.state
+        vals, _, ct = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, self.voltage(s.t), self.settings,
+                                      with_indicator=False)
+        if vals[ev.SLACK] < SLACK_EDGE * max(1.0, float(np.max(ct.resp.S[0]))):
+            self.rec.info["slack_at_solver_failure"] = f"IDA: {step.message} at t = {step.t:.6g}"
+            fired = np.zeros(ev.N_EVENTS)
+            fired[ev.SLACK] = -1
+            return self.on_state_events(fired, ct)
+        return self.end(f"failed: IDA: {step.message} at t = {step.t:.6g}")
+
+    def on_fold(self, step: Step, segment: Segment, lam: float) -> Result | None:
+        """The indicator fell to its threshold (``lam`` at the step): extrapolate the fold time from its
+        square-root law, land at frozen dashpots and restart from the landed state (None), or end the run."""
+        s, rec, scene = self.state, self.rec, self.scene
+        history = segment.events.history
+        past = [(a, b) for a, b in history if a < s.t - 1e-12 * max(1.0, s.t) and np.isfinite(b)]
+        t_fold = fold_by_extrapolation([past[-1][0], s.t], [past[-1][1], lam]) if past else s.t
+        t_fold = min(max(t_fold, s.t), scene.t_end)
+        layout = self.dae.layout
+        dt = (t_fold - s.t) * 1.02 + 1e-9 * max(1.0, s.t)
+        zf1 = s.z1 + step.yp[layout.zeta1].reshape(s.z1.shape) * dt
+        zf2 = s.z2 + step.yp[layout.zeta2].reshape(s.z2.shape) * dt
+        tj = s.t + dt
+        phij = self.voltage(tj)
+        frozen = EquilibriumProblem(self.mem, self.gas, phij, zf1, zf2)
+        try:
+            q_after = land(frozen, s.q, V_max=scene.runaway_V)
+        except (NoConvergence, InadmissibleState) as exc:
+            self.store()
+            kind, status = no_landing(exc, scene)
+            rec.events.append(Event(kind, t_fold, phij, {"reason": str(exc)}))
+            return self.end(status)
+        st_b, st_a = equilibrium_state(frozen, s.q), equilibrium_state(frozen, q_after)
+        if abs(st_a["V"] - st_b["V"]) < 1e-3 * max(1.0, st_b["V"]) or st_a["potential"] > st_b["potential"]:
+            # not past the fold yet: go on with a tighter threshold from here
+            s.fold_fraction *= 0.2
+            if s.fold_fraction < 1e-7:
+                s.fold_fraction = 0.0
+            return None
+        s.before_start = ev.event_values(self.mem, self.gas, s.q, zf1, zf2, phij, self.settings)[0]
+        rec.record_snap(t_fold, phij, s.q, q_after, zf1, zf2, st_b, st_a)
+        s.fold_fraction = FOLD_FRACTION
+        if scene.snap == "stop":
+            return self.end("stopped: snap_through")
+        s.q, s.z1, s.z2, s.p, s.t = q_after, zf1, zf2, st_a["p"], tj
+        while s.next_output < len(self.outputs) and self.outputs[s.next_output] < s.t:
+            s.next_output += 1  # outputs inside the (tiny) extrapolated interval are covered by the jump states
+        return None

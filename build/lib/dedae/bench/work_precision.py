@@ -1,0 +1,469 @@
+"""``dedae bench``: speed against error on three scenes, measured side by side in one process.
+
+* S1 (paper fig. 9): constant phi = 0.12 at t = 0+, fixed air Vc = 275, p0 = 1.9, k = 0.5, t in [0, 10];
+  snaps through at t ~ 0.312.
+* S2 (paper fig. 12): ramp phi = 0.5 t, Vc = 525, to shortly after its critical voltage (steepest growth,
+  the fold is narrowly missed), t in [0, 0.25].
+* S3 (paper fig. 4): hyperelastic p-V curve at phi = 0.17 (continuation, no time).
+
+Parts (each writes into the output folder; nothing is asserted about a time):
+1. references: Richardson extrapolation in N (second order) from three grids at a tolerance far
+   below the ladder's, with an error estimate and provenance (settings, git commit, date), cached in
+   ``reference_<scene>.json``;
+2. work-precision: errors in what users read (V(t), pole stretch, snap time / critical voltage, jump size;
+   S3: first fold pressure, V at fixed p) over N x rtol and the linear solvers; ``work_precision.csv``,
+   ``work_precision_<scene>.png``;
+3. scaling: cost per IDA step and per callback against N, IDA statistics, a cProfile split of the wall time;
+4. accuracy: ``numerics.accuracy`` asked against the error delivered, and the error-model constants.
+``summary.md`` collects the tables.
+"""
+
+from __future__ import annotations
+
+import cProfile
+import csv
+import datetime as _dt
+import json
+import platform
+import pstats
+import subprocess
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from dedae.analyses.inflation import inflate_scene
+from dedae.analyses.recorder import zero_dashpots
+from dedae.analyses.scene import scene_from
+from dedae.analyses.transient import run_transient
+from dedae.bench.scenes import CONFIGS, errors, measure, richardson, scene
+from dedae.discrete.membrane import Membrane
+from dedae.io import accuracy as _accuracy
+from dedae.io.config import load_config
+from dedae.model.loading import Pressure
+from dedae.static.equilibria import equilibrium_curve
+from dedae.static.extrema import refine
+from dedae.static.newton import bordered_newton, newton, volume_constraint
+from dedae.static.problem import EquilibriumProblem
+from dedae.static.stability import indicator_exact
+
+
+# ============================================================================ S3: the curve's numbers
+def _volume_controlled(mem: Membrane, phi: float, V_target: float, q0, p0: float, tol: float = 1e-10):
+    """Equilibrium at prescribed volume (p the multiplier): Newton on [grad F - p dV, V - V*] = 0.
+    p(V) is smooth through the pressure folds, so the fold pressure is its maximum."""
+    sol = bordered_newton(EquilibriumProblem(mem, Pressure(p0), phi), q0, volume_constraint(V_target), p0,
+                          tol=tol, step_tol=1e-14, final_factor=None)
+    return sol.q, sol.p
+
+
+def curve_numbers(cells: int) -> dict:
+    """S3 on N cells: the traced curve's wall time and its first fold pressure as read from the curve points
+    (max p before the first fall), and the discrete-exact values: the first fold pressure (max of p(V) at
+    prescribed V) and V on the first branch at p = P_FIX."""
+    cfg = load_config(CONFIGS["S3"], [("numerics.cells", int(cells))])
+    sc = scene_from(cfg)
+    mat = sc.material.short_time()
+    t0 = time.perf_counter()
+    traced = equilibrium_curve(mat, sc.grid, sc.voltage.phi, sc.curve_p_max, sc.curve_V_max, sc.curve_points)
+    wall = time.perf_counter() - t0
+    mem, pts = traced.membrane, traced.points
+    ps, Vs = pts.column("p"), pts.column("V")
+    i = int(np.argmax(np.diff(ps) < 0))  # first point after which p falls: the first fold
+    lo, hi = Vs[max(i - 1, 0)], Vs[min(i + 1, len(Vs) - 1)]
+    state = {"q": pts.states[i], "p": ps[i]}
+
+    def p_of(V):
+        q, p = _volume_controlled(mem, sc.voltage.phi, V, state["q"], state["p"])
+        state.update(q=q, p=p)
+        return p
+
+    fold = refine(p_of, lo, hi, maximum=True, xatol=1e-9 * hi)
+    # V at fixed p on the first branch (pressure control, Newton from the nearest curve point below the fold)
+    p_fix = P_FIX
+    j = int(np.argmin(np.abs(ps[: i + 1] - p_fix)))
+    q = newton(EquilibriumProblem(mem, Pressure(p_fix), sc.voltage.phi), pts.states[j])
+    V_fix = mem.volume(q)
+    return {"wall_s": wall, "points": len(ps), "p_fold_curve": float(ps[i]), "p_fold": fold.value,
+            "V_fold": fold.x, "V_at_p": V_fix, "V_fold_curve": float(Vs[i])}
+
+
+P_FIX = 1.2  # S3: V read at this pressure on the first (rising) branch
+
+
+# ============================================================================ references
+def _provenance() -> dict:
+    here = Path(__file__).resolve().parent
+    def git(*args):
+        try:
+            return subprocess.run(["git", *args], cwd=here, capture_output=True, text=True, timeout=10).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return "unknown"
+    from dedae.version import __version__
+    return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": bool(git("status", "--porcelain", "--", ".")),
+            "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "dedae_version": __version__, "python": platform.python_version(), "machine": platform.machine()}
+
+
+def reference(name: str, ns=(200, 400, 800), rtol: float = 1e-9, outdir: Path | None = None,
+              refresh: bool = False, log=print) -> dict:
+    """Richardson reference for a scene from grids ns (each twice the last) at rtol; its error estimate is the
+    change between the extrapolations from (ns[0], ns[1]) and (ns[1], ns[2]). Cached in outdir when the
+    settings match (the commit is recorded, not required to match: the reference is of the model)."""
+    settings = {"scene": name, "cells": list(ns), "rtol": rtol, "config": CONFIGS[name]}
+    path = None if outdir is None else Path(outdir) / f"reference_{name}.json"
+    if path is not None and path.exists() and not refresh:
+        stored = json.loads(path.read_text())
+        if stored.get("settings") == json.loads(json.dumps(settings)):
+            log(f"reference {name}: cached ({path})")
+            return stored
+    t0 = time.perf_counter()
+    if name == "S3":
+        runs = [curve_numbers(n) for n in ns]
+        keys = ("p_fold", "V_at_p")
+        vals = {k: [r[k] for r in runs] for k in keys}
+        ref = {k: richardson(v[1], v[2]) for k, v in vals.items()}
+        est = {k: abs(richardson(v[1], v[2]) - richardson(v[0], v[1])) for k, v in vals.items()}
+        data = {"values": ref, "error_estimate": est, "raw": vals}
+    else:
+        runs = [measure(scene(name, n, rtol)) for n in ns]
+        for r in runs:
+            if not r["status"].startswith("complete"):
+                raise RuntimeError(f"reference run {name} failed: {r['status']}")
+        t_out = runs[-1]["t"]
+        series = {"V": [r["V"] for r in runs], "pole": [r["pole"] for r in runs]}
+        scalars = {"snap_t": [r["snap_t"] for r in runs], "jump": [r["jump"] for r in runs],
+                   "crit_phi": [r["crit_phi"] for r in runs], "crit_t": [r["crit_t"] for r in runs]}
+        ref = {k: richardson(v[1], v[2]) for k, v in {**series, **scalars}.items()}
+        est = {k: richardson(v[1], v[2]) - richardson(v[0], v[1]) for k, v in {**series, **scalars}.items()}
+        rel = {k: float(np.nanmax(np.abs(est[k]) / np.abs(ref[k]))) if np.any(np.isfinite(ref[k])) else None
+               for k in series}
+        data = {"t": t_out.tolist(), "values": {k: np.asarray(v).tolist() for k, v in ref.items()},
+                "error_estimate": {**{k: rel[k] for k in series},
+                                   **{k: (None if not np.isfinite(est[k]) else float(abs(est[k]))) for k in scalars}},
+                "raw_fine": {k: (float(v[-1]) if np.isscalar(v[-1]) else None) for k, v in scalars.items()},
+                "walls_s": [r["wall_s"] for r in runs]}
+    out = {"settings": settings, "provenance": _provenance(), "wall_s": time.perf_counter() - t0, **data}
+    out = json.loads(json.dumps(out, default=float).replace("NaN", "null"))
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(out, indent=1))
+    log(f"reference {name}: {out['wall_s']:.1f} s")
+    return out
+
+
+# ============================================================================ parts
+def work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
+    rows = []
+    if name == "S3":
+        for n in ladder:
+            m = curve_numbers(n)
+            rows.append({"scene": name, "cells": n, "rtol": np.nan, "solver": "-", "wall_s": m["wall_s"],
+                         "steps": m["points"], "nfev": 0, "njev": 0, "nevents": 0, **errors(name, m, ref)})
+            log(f"  {name} N={n}: {m['wall_s']:.2f} s, err_fold {rows[-1]['err_event']:.2e}")
+        return rows
+    for n in ladder:
+        for rtol in rtols:
+            m = measure(scene(name, n, rtol))
+            e = errors(name, m, ref)
+            rows.append({"scene": name, "cells": n, "rtol": rtol, "solver": "sparse", "wall_s": m["wall_s"],
+                         "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"], **e,
+                         "status": m["status"]})
+            log(f"  {name} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, {m['steps']} steps, err_V {e['err_V']:.2e}")
+    return rows
+
+
+def solver_work_precision(ref, ns, rtols, log=print) -> list[dict]:
+    """S1's work-precision for the band and dense linear solvers (sparse: the main ladder). scikit-sundae 1.2
+    takes their Jacobian as an N x N array, and the gas-law row and column make the band full: O(N^2) memory and
+    O(N^3) factorisations, hence the shorter ladder."""
+    rows = []
+    for solver in ("band", "dense"):
+        for n in ns:
+            for rtol in rtols:
+                m = measure(scene("S1", n, rtol, linear_solver=solver))
+                rows.append({"scene": "S1", "cells": n, "rtol": rtol, "solver": solver, "wall_s": m["wall_s"],
+                             "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"],
+                             **errors("S1", m, ref), "status": m["status"]})
+                log(f"  S1 {solver} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, err_V {rows[-1]['err_V']:.2e}")
+    return rows
+
+
+def _callback_costs(n: int, repeat: int = 20) -> dict:
+    """ms per residual, Jacobian and event evaluation at the S1 switch-on state (N cells), timed in turn."""
+    from dedae.transient import events as ev
+    from dedae.transient.dae import BalloonDAE
+
+    sc = scene("S1", n, 1e-6)
+    mem = Membrane(sc.grid, sc.material)
+    inflated = inflate_scene(sc, mem)
+    q, gas = inflated.q, inflated.gas
+    z1, z2 = zero_dashpots(mem)
+    dae = BalloonDAE(mem, gas, sc.voltage)
+    y = dae.pack(q, z1, z2)
+    yp = np.zeros_like(y)
+    res = np.empty_like(y)
+    J = np.empty(dae.nnz)
+    settings = ev.EventSettings()
+    ev.event_values(mem, gas, q, z1, z2, 0.0, settings)  # seeds the warm start
+
+    def exact_event():  # the same work with the banded eigensolver's indicator
+        return indicator_exact(mem, EquilibriumProblem(mem, gas, 0.0, z1, z2).terms(q))
+
+    def clock(f):
+        f()
+        t0 = time.perf_counter()
+        for _ in range(repeat):
+            f()
+        return 1e3 * (time.perf_counter() - t0) / repeat
+
+    return {"residual_ms": clock(lambda: dae.residual(0.0, y, yp, res)),
+            "jacobian_ms": clock(lambda: dae.jacobian_csc(0.0, y, 1.0, J)),
+            "event_ms": clock(lambda: ev.event_values(mem, gas, q, z1, z2, 0.0, settings)),
+            "event_exact_ms": clock(exact_event)}
+
+
+def scaling(ns, log=print) -> list[dict]:
+    """Cost per IDA step on S1 before the snap (t in [0, 0.25], rtol 1e-6) and per callback, against N."""
+    rows = []
+    for n in ns:
+        sc = replace(scene("S1", n, 1e-6), t_end=0.25, outputs=(0.0, 0.25))
+        t0 = time.perf_counter()
+        r = run_transient(sc)
+        w = time.perf_counter() - t0
+        cb = _callback_costs(n, repeat=max(3, 2000 // n))
+        rows.append({"cells": n, "steps": r.solver.steps, "nfev": r.solver.residual_evals,
+                     "njev": r.solver.jacobian_evals, "nevents": r.solver.extra.get("event_evals", 0),
+                     "wall_s": w, "ms_per_step": 1e3 * w / max(1, r.solver.steps), **cb})
+        log(f"  scaling N={n}: {rows[-1]['ms_per_step']:.2f} ms/step")
+    return rows
+
+
+def profile(n: int, rtol: float) -> dict:
+    """cProfile of one S1 run: shares of wall time in the Python callbacks, in IDA (and its wrapper), in the
+    stored outputs and in the set-up (inflation, switch-on, landing)."""
+    sc = scene("S1", n, rtol)
+    pr = cProfile.Profile()
+    pr.enable()
+    run_transient(sc)
+    pr.disable()
+    st = pstats.Stats(pr).stats
+    cum = {}
+    for (fname, _, func), (_, _, tt, ct, _) in st.items():
+        key = (Path(fname).name, func)
+        cum[key] = cum.get(key, 0.0) + ct
+    total = cum.get(("transient.py", "run_transient"), sum(v[2] for v in st.values()))
+
+    def c(file, func):
+        return cum.get((file, func), 0.0)
+
+    step = c("_solver.py", "step")
+    res, jac, evs = c("dae.py", "residual"), c("segment.py", "jacfn"), c("segment.py", "__call__")
+    store = c("recorder.py", "store")
+    shares = {"residual": res, "jacobian": jac, "events": evs,
+              "IDA (inside SUNDIALS + wrapper)": step - res - jac - evs, "outputs (store)": store}
+    shares["set-up and run loop"] = total - sum(shares.values())
+    return {"total_s": total, "shares": {k: v / total for k, v in shares.items()}}
+
+
+def accuracy_check(name, ref, asks, log=print) -> list[dict]:
+    rows = []
+    for acc in asks:
+        sc = scene(name, accuracy=acc)
+        m = measure(sc)
+        e = errors(name, m, ref)
+        rows.append({"scene": name, "asked": acc, "cells": sc.grid.cells, "rtol": sc.rtol, "wall_s": m["wall_s"], **e})
+        log(f"  accuracy {name} {acc:g}: N={sc.grid.cells} rtol={sc.rtol:g} -> err_V {e['err_V']:.2e}")
+    return rows
+
+
+# ============================================================================ main
+def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2", "S3"), refresh: bool = False,
+         log=None, ladder=None, rtols=None, scale_ns=None, baseline: bool = True) -> str:
+    """Run the bench (``quick``: coarse ladder, references on 50/100/200, < 2 minutes on an idle machine).
+    ``ladder``, ``rtols``, ``scale_ns`` replace the full run's lists (a partial study)."""
+    out = Path(outdir)
+    out.mkdir(parents=True, exist_ok=True)
+    log = log or (lambda s: None)
+    t_start = time.perf_counter()
+    if quick:
+        ref_ns, ref_rtol = {"S1": (50, 100, 200), "S2": (50, 100, 200), "S3": (50, 100, 200)}, 1e-8
+        ladder_, rtols_, s3_ladder = [25, 50, 100], [1e-4, 1e-6], [25, 50]
+        solver_ns, solver_rtols, scale_ns_, asks, prof = [25], [1e-4], [100, 200, 400], [], (50, 1e-5)
+    else:
+        ref_ns, ref_rtol = {"S1": (200, 400, 800), "S2": (200, 400, 800), "S3": (100, 200, 400)}, 1e-9
+        ladder_, rtols_, s3_ladder = [25, 50, 100, 160, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
+            [25, 50, 100, 200]
+        solver_ns, solver_rtols = [25, 50, 100, 200, 400], [1e-3, 1e-6]
+        scale_ns_, asks, prof = [100, 200, 400, 800, 1600], [1e-3, 1e-4, 1e-5], (155, 1e-5)
+    ladder = list(ladder) if ladder else ladder_
+    rtols = list(rtols) if rtols else rtols_
+    scale_ns = list(scale_ns) if scale_ns else scale_ns_
+    refs = {s: reference(s, ref_ns[s], ref_rtol, out if not quick else out / "quick", refresh, log) for s in scenes}
+    rows = []
+    for s in scenes:
+        rows += work_precision(s, refs[s], s3_ladder if s == "S3" else ladder, rtols, log)
+    solver_rows = solver_work_precision(refs["S1"], solver_ns, solver_rtols, log) if "S1" in scenes else []
+    scale_rows = scaling(scale_ns, log)
+    prof_row = profile(*prof)
+    acc_rows = []
+    for s in ("S1", "S2"):
+        if s in scenes and asks:
+            acc_rows += accuracy_check(s, refs[s], asks, log)
+    base_lines = []
+    if baseline and ("S1" in scenes or "S3" in scenes):
+        from dedae.bench import baseline as bench_baseline  # the paper's shooting method beside the DAE
+
+        log("baseline: shooting against the DAE on S1 and S3")
+        s1_rows = [r for r in rows if r["scene"] == "S1" and r.get("solver", "sparse") == "sparse"]
+        base_lines = bench_baseline.run(out, quick=quick,
+                                        s1_whole=(refs["S1"], s1_rows) if "S1" in scenes else None)
+    total = time.perf_counter() - t_start
+
+    fields = ["scene", "cells", "rtol", "solver", "wall_s", "cpu_s", "steps", "nfev", "njev", "nevents", "err_V", "err_pole",
+              "err_event", "err_jump", "err_event_read", "status"]
+    with open(out / "work_precision.csv", "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
+        wr.writeheader()
+        wr.writerows(rows + solver_rows)
+    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick)
+    if base_lines:
+        text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
+    (out / "summary.md").write_text(text)
+    _plots(out, rows, scenes)
+    return text
+
+
+def _fmt(x, spec=".2e"):
+    return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
+
+
+def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick) -> str:
+    L = [f"# dedae bench ({'quick' if quick else 'full'})", ""]
+    L += ["## References (Richardson in N, provenance in reference_<scene>.json)", "",
+          "| scene | grids | rtol | quantity | value | est. error |", "|---|---|---|---|---|---|"]
+    for s, r in refs.items():
+        st = r["settings"]
+        g = "/".join(str(n) for n in st["cells"])
+        est = r["error_estimate"]
+        for k, v in r["values"].items():
+            if isinstance(v, list):
+                L.append(f"| {s} | {g} | {st['rtol']:g} | {k}(t) (max rel.) | {len(v)} samples | {_fmt(est.get(k))} |")
+            elif v is not None:
+                L.append(f"| {s} | {g} | {st['rtol']:g} | {k} | {v:.8g} | {_fmt(est.get(k))} |")
+        L.append(f"| {s} | | | commit | {r['provenance']['git_commit'][:10]} | {r['provenance']['date']} |")
+    for s in refs:
+        sel = [r for r in rows if r["scene"] == s]
+        if not sel:
+            continue
+        L += ["", f"## Work-precision {s}", ""]
+        if s == "S3":
+            L += ["| N | wall s | points | rel. err V(p=%g) | rel. err fold p (exact) | rel. err fold p (read from curve) |" % P_FIX,
+                  "|---|---|---|---|---|---|"]
+            L += [f"| {r['cells']} | {r['wall_s']:.2f} | {r['steps']} | {_fmt(r['err_V'])} | {_fmt(r['err_event'])} | "
+                  f"{_fmt(r['err_event_read'])} |" for r in sel]
+        else:
+            ev = "snap t" if s == "S1" else "crit. phi"
+            L += [f"| N | rtol | wall s | steps | res. | Jac. | events | err V | err pole | rel. err {ev} | rel. err jump |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+            L += [f"| {r['cells']} | {r['rtol']:g} | {r['wall_s']:.2f} | {r['steps']} | {r['nfev']} | {r['njev']} | "
+                  f"{r['nevents']} | {_fmt(r['err_V'])} | {_fmt(r['err_pole'])} | {_fmt(r['err_event'])} | "
+                  f"{_fmt(r['err_jump'])} |" for r in sel]
+            tight = [r for r in sel if r["rtol"] == min(x["rtol"] for x in sel) and np.isfinite(r["err_V"])]
+            consts = [r["err_V"] * r["cells"] ** 2 for r in tight if r["cells"] >= 50]
+            if consts:
+                L += ["", "Space error constant err_V N^2 at the tightest rtol (N >= 50): "
+                      + ", ".join(f"{c:.2f}" for c in consts) + f" (model C_SPACE = {_accuracy.C_SPACE})"]
+            best = [r for r in sel if np.isfinite(r["err_V"]) and r["err_V"] <= 1e-4]
+            if best:
+                b = min(best, key=lambda r: r["wall_s"])
+                L.append(f"Fastest run with err_V <= 1e-4: N = {b['cells']}, rtol = {b['rtol']:g}: {b['wall_s']:.2f} s "
+                         f"(err_V {b['err_V']:.2e}).")
+    if solver_rows:
+        sparse = {(r["cells"], r["rtol"]): r for r in rows if r["scene"] == "S1" and r["solver"] == "sparse"}
+        L += ["", "## Work-precision S1 by linear solver", "",
+              "band and dense take the Jacobian as an N x N array in scikit-sundae 1.2 (the gas row makes the band "
+              "full); sparse is the default.", "",
+              "| N | rtol | sparse s | band s | dense s | band/sparse | dense/sparse | err V sparse | err V band | "
+              "err V dense |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for n, rtol in sorted({(r["cells"], r["rtol"]) for r in solver_rows}):
+            b = next(r for r in solver_rows if r["solver"] == "band" and (r["cells"], r["rtol"]) == (n, rtol))
+            d = next(r for r in solver_rows if r["solver"] == "dense" and (r["cells"], r["rtol"]) == (n, rtol))
+            sp_ = sparse.get((n, rtol))
+            ws = sp_["wall_s"] if sp_ else float("nan")
+            L.append(f"| {n} | {rtol:g} | {_fmt(ws, '.2f')} | {b['wall_s']:.2f} | {d['wall_s']:.2f} | "
+                     f"{_fmt(b['wall_s'] / ws, '.2f')} | {_fmt(d['wall_s'] / ws, '.2f')} | "
+                     f"{_fmt(sp_['err_V'] if sp_ else None)} | {_fmt(b['err_V'])} | {_fmt(d['err_V'])} |")
+    L += ["", "## Scaling (S1, t in [0, 0.25], rtol 1e-6)", "",
+          "| N | steps | res. | Jac. | events | ms/step | ratio to linear | residual ms | Jacobian ms | event ms | "
+          "event ms (exact eig.) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    b = scale_rows[0]
+    for r in scale_rows:
+        lin = r["ms_per_step"] / (b["ms_per_step"] * r["cells"] / b["cells"])
+        L.append(f"| {r['cells']} | {r['steps']} | {r['nfev']} | {r['njev']} | {r['nevents']} | {r['ms_per_step']:.2f} | "
+                 f"{lin:.2f} | {r['residual_ms']:.3f} | {r['jacobian_ms']:.3f} | {r['event_ms']:.3f} | "
+                 f"{r['event_exact_ms']:.3f} |")
+    L += ["", f"## Profile (S1, N = {prof[0]}, rtol {prof[1]:g}; cProfile total {prof_row['total_s']:.2f} s)", "",
+          "| part | share of wall time |", "|---|---|"]
+    L += [f"| {k} | {100 * v:.1f} % |" for k, v in prof_row["shares"].items()]
+    if acc_rows:
+        L += ["", "## numerics.accuracy: asked against delivered", "",
+              "| scene | asked | N | rtol | wall s | err V | err pole | rel. err event | rel. err jump |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        L += [f"| {r['scene']} | {r['asked']:g} | {r['cells']} | {r['rtol']:g} | {r['wall_s']:.2f} | {_fmt(r['err_V'])} | "
+              f"{_fmt(r['err_pole'])} | {_fmt(r['err_event'])} | {_fmt(r['err_jump'])} |" for r in acc_rows]
+    L += ["", f"Total bench wall time: {total:.1f} s ({'quick' if quick else 'full'}); the machine's load shows in "
+          "every wall time, the ratios within one run are the comparable numbers."]
+    return "\n".join(L) + "\n"
+
+
+def _plots(out: Path, rows, scenes) -> None:
+    try:
+        from dedae.plots.common import new_figure, release, save
+
+        for s in scenes:
+            sel = [r for r in rows if r["scene"] == s and np.isfinite(r["err_V"])]
+            if not sel:
+                continue
+            fig, axes = new_figure(figsize=(6, 4.5))
+            ax = axes[0, 0]
+            if s == "S3":
+                ax.loglog([r["wall_s"] for r in sel], [r["err_event"] for r in sel], "o-", label="fold pressure")
+                ax.loglog([r["wall_s"] for r in sel], [r["err_V"] for r in sel], "s-", label=f"V at p = {P_FIX:g}")
+                for r in sel:
+                    ax.annotate(str(r["cells"]), (r["wall_s"], r["err_event"]), fontsize=7)
+                ax.set_ylabel("relative error")
+            else:
+                for rtol in sorted({r["rtol"] for r in sel}, reverse=True):
+                    sub = [r for r in sel if r["rtol"] == rtol]
+                    ax.loglog([r["wall_s"] for r in sub], [r["err_V"] for r in sub], "o-", label=f"rtol {rtol:g}")
+                    for r in sub:
+                        ax.annotate(str(r["cells"]), (r["wall_s"], r["err_V"]), fontsize=7)
+                ax.set_ylabel("max relative error in V(t)")
+            ax.set_xlabel("wall time [s]")
+            ax.set_title(f"{s} work-precision (labels: N)")
+            ax.legend(fontsize=7)
+            save(fig, out / f"work_precision_{s}.png")
+            release(fig)
+    except Exception:  # a plot failure must not lose the numbers
+        pass
+
+
+if __name__ == "__main__":  # python -m dedae.bench [--quick] [--scenes S1,S2] [--refresh] [-o DIR]
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m dedae.bench")
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--scenes", default="S1,S2,S3")
+    ap.add_argument("--refresh", action="store_true", help="recompute cached references")
+    ap.add_argument("-o", "--output", default="outputs/bench")
+    ap.add_argument("--ladder", help="comma-separated N (default: the full or quick ladder)")
+    ap.add_argument("--rtols", help="comma-separated rtol values")
+    ap.add_argument("--scaling", help="comma-separated N for the scaling part")
+    a = ap.parse_args()
+    ints = (lambda x: [int(v) for v in x.split(",")] if x else None)  # noqa: E731
+    print(main(a.output, a.quick, tuple(a.scenes.split(",")), a.refresh,
+               log=lambda s: print(s, file=sys.stderr, flush=True), ladder=ints(a.ladder),
+               rtols=[float(v) for v in a.rtols.split(",")] if a.rtols else None, scale_ns=ints(a.scaling)))

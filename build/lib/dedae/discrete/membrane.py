@@ -1,0 +1,259 @@
+"""The discrete membrane: energy, its exact gradient and Hessian, the enclosed volume (docs/numerics.md).
+
+Per cell j (nodes j, j+1): l1 = |(dx, dz)| / dX, l2 = (x_j + x_{j+1}) / (X_j + X_{j+1}).
+Discrete energy F = sum_j 2 pi X_mid dX W_hat(l1, l2, zeta, phi); volume V = exact frustum sum
+sum_j (pi/3) (z_j - z_{j+1}) (x_j^2 + x_j x_{j+1} + x_{j+1}^2).  The equilibrium equations are
+grad F - p grad V = 0, the discrete counterpart of the paper's force balance (2.5), (2.6) including the
+dxi/dX terms that the printed eq. (2.16) omits. No 1/X and no 1/sin(theta) appear: the pole is regular.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from dedae.discrete.grid import Grid
+from dedae.discrete.sparse import csc_scatter
+from dedae.model.material import Material, PointResponse, response
+
+THIRD_PI = np.pi / 3.0
+
+
+def _frustums(x, z, hessian: bool = True):
+    """Volume under the polygonal meridian (exact frustum sum), its local gradient and Hessian per cell."""
+    a, b = x[:-1], x[1:]
+    h = z[:-1] - z[1:]
+    s = a * a + a * b + b * b
+    g = np.empty((len(a), 4))
+    g[:, 0] = THIRD_PI * h * (2 * a + b)
+    g[:, 1] = THIRD_PI * s
+    g[:, 2] = THIRD_PI * h * (a + 2 * b)
+    g[:, 3] = -THIRD_PI * s
+    V = float(THIRD_PI * np.sum(h * s))
+    if not hessian:
+        return V, g, None
+    H = np.zeros((len(a), 4, 4))
+    H[:, 0, 0] = 2 * THIRD_PI * h
+    H[:, 2, 2] = 2 * THIRD_PI * h
+    H[:, 0, 2] = H[:, 2, 0] = THIRD_PI * h
+    H[:, 0, 1] = H[:, 1, 0] = THIRD_PI * (2 * a + b)
+    H[:, 0, 3] = H[:, 3, 0] = -THIRD_PI * (2 * a + b)
+    H[:, 2, 1] = H[:, 1, 2] = THIRD_PI * (a + 2 * b)
+    H[:, 2, 3] = H[:, 3, 2] = -THIRD_PI * (a + 2 * b)
+    return V, g, H
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    x: np.ndarray
+    z: np.ndarray
+    dx: np.ndarray
+    dz: np.ndarray
+    length: np.ndarray
+    l1: np.ndarray
+    l2: np.ndarray
+
+
+@dataclass(frozen=True)
+class CellTerms:
+    """Per-cell local derivative pieces, reused by the equilibrium solvers and the DAE Jacobian."""
+
+    kin: Kinematics
+    resp: PointResponse
+    dl1: np.ndarray  # (cells, 4): d l1 / d(x_j, z_j, x_j+1, z_j+1)
+    dl2: np.ndarray  # (cells, 4)
+    grad: np.ndarray  # (cells, 4): local gradient of the cell energy
+    hess: np.ndarray | None  # (cells, 4, 4): local Hessian of the cell energy
+    volume: float  # enclosed volume V
+    vgrad: np.ndarray  # (cells, 4): local gradient of each frustum's volume
+    vhess: np.ndarray | None  # (cells, 4, 4)
+
+
+class Membrane:
+    """Discrete membrane on a grid with a material; physics only (no solver, no I/O)."""
+
+    def __init__(self, grid: Grid, material: Material):
+        self.grid = grid
+        self.material = material
+        self.n = grid.n_unknowns
+        self.weight = grid.cell_weight
+        self.dX = grid.dX
+        self.X_sum = grid.X_sum
+        self.dofs = grid.cell_dofs()
+        self.valid = self.dofs >= 0
+        self._dofs_safe = np.where(self.valid, self.dofs, 0)
+        # COO pattern of the q-q Hessian: every (a, b) pair of valid local dofs of every cell
+        rows = np.repeat(self.dofs[:, :, None], 4, axis=2)
+        cols = np.repeat(self.dofs[:, None, :], 4, axis=1)
+        self._hmask = (rows >= 0) & (cols >= 0)
+        self.h_rows = rows[self._hmask]
+        self.h_cols = cols[self._hmask]
+        upper = self.h_rows <= self.h_cols
+        self._band_pos = np.where(upper, (3 + self.h_rows - self.h_cols) * self.n + self.h_cols, 4 * self.n)
+        self.mass = grid.node_mass
+        # CSC pattern of the q-q Hessian with a scatter map (the snap indicator's shifted factorisations)
+        pat, self._csc_map, position = csc_scatter(self.h_rows, self.h_cols, (self.n, self.n))
+        self._csc_indices, self._csc_indptr, self._csc_nnz = pat.indices, pat.indptr, pat.nnz
+        self.csc_diag = position(np.arange(self.n), np.arange(self.n))
+        d = 1.0 / np.sqrt(self.mass)
+        self._csc_scale = d[self.h_rows] * d[self.h_cols]
+        self.identity_perm = np.arange(self.n)
+        self._csc_buffer = None
+        # CSC pattern of the bordered (n+1) x (n+1) Newton matrix [[K, c], [r^T, d]] with its scatter map
+        n = self.n
+        b_rows = np.concatenate([self.h_rows, np.arange(n), np.full(n, n), [n]])
+        b_cols = np.concatenate([self.h_cols, np.full(n, n), np.arange(n), [n]])
+        bpat, self._bord_map, _ = csc_scatter(b_rows, b_cols, (n + 1, n + 1))
+        self._bord_indices, self._bord_indptr, self._bord_nnz = bpat.indices, bpat.indptr, bpat.nnz
+
+    # ---------------------------------------------------------------- kinematics and volume
+    def kinematics(self, q: np.ndarray) -> Kinematics:
+        x, z = self.grid.split(q)
+        dx = np.diff(x)
+        dz = np.diff(z)
+        length = np.hypot(dx, dz)
+        return Kinematics(x, z, dx, dz, length, length / self.dX, (x[1:] + x[:-1]) / self.X_sum)
+
+    def volume(self, q: np.ndarray) -> float:
+        x, z = self.grid.split(q)
+        a, b = x[:-1], x[1:]
+        return float(THIRD_PI * np.sum((z[:-1] - z[1:]) * (a * a + a * b + b * b)))
+
+    @staticmethod
+    def stretch_derivatives(kin: "Kinematics", dX, X_sum):
+        """d l1 / du and d l2 / du per cell, u = (x_j, z_j, x_j+1, z_j+1)."""
+        inv = 1.0 / (kin.length * dX)
+        dl1 = np.empty((len(kin.l1), 4))
+        dl1[:, 0] = -kin.dx * inv
+        dl1[:, 1] = -kin.dz * inv
+        dl1[:, 2] = kin.dx * inv
+        dl1[:, 3] = kin.dz * inv
+        dl2 = np.zeros((len(kin.l1), 4))
+        dl2[:, 0] = dl2[:, 2] = 1.0 / X_sum
+        return dl1, dl2, inv
+
+    def electric_gradient(self, q, phi: float) -> np.ndarray:
+        """d(grad F)/d phi: W_hat's electric term is -(phi^2/2) l1^2 l2^2 (paper 2.10, 2.11)."""
+        kin = self.kinematics(q)
+        dl1, dl2, _ = self.stretch_derivatives(kin, self.dX, self.X_sum)
+        el = kin.l1 * kin.l1 * kin.l2 * kin.l2
+        loc = self.weight[:, None] * ((-el / kin.l1)[:, None] * dl1 + (-el / kin.l2)[:, None] * dl2)
+        return 2.0 * phi * self.assemble_vector(loc)
+
+    def volume_cells(self, q: np.ndarray, hessian: bool = True):
+        """Local gradient (cells, 4) and Hessian (cells, 4, 4) of each frustum's volume."""
+        x, z = self.grid.split(q)
+        _, g, H = _frustums(x, z, hessian)
+        return g, H
+
+    def volume_gradient(self, q: np.ndarray) -> np.ndarray:
+        g, _ = self.volume_cells(q)
+        return self.assemble_vector(g)
+
+    # ---------------------------------------------------------------- energy
+    def cell_terms(self, q, zeta1=None, zeta2=None, phi: float = 0.0, hessian: bool = True) -> CellTerms:
+        """Local energy derivatives of every cell (docs/numerics.md: the residual is the exact gradient)."""
+        kin = self.kinematics(q)
+        resp = response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi, second=hessian)
+        l1, l2 = kin.l1, kin.l2
+        dl1, dl2, inv = self.stretch_derivatives(kin, self.dX, self.X_sum)
+        S1, S2 = resp.S
+        W1 = S1 / l1
+        W2 = S2 / l2
+        w = self.weight
+        grad = w[:, None] * (W1[:, None] * dl1 + W2[:, None] * dl2)
+        hess = None
+        if hessian:
+            H11, H12, H22 = resp.H
+            W11 = (H11 - S1) / (l1 * l1)
+            W12 = H12 / (l1 * l2)
+            W22 = (H22 - S2) / (l2 * l2)
+            # sum_ij W_ij dl_i dl_j^T as two outer products: dl1 (W11 dl1 + W12 dl2)^T + dl2 (W12 dl1 + W22 dl2)^T
+            r1 = W11[:, None] * dl1 + W12[:, None] * dl2
+            r2 = W12[:, None] * dl1 + W22[:, None] * dl2
+            hess = dl1[:, :, None] * r1[:, None, :] + dl2[:, :, None] * r2[:, None, :]
+            # curvature of the segment length: D^T (I - n n^T) D / (L dX)
+            nx = kin.dx / kin.length
+            nz = kin.dz / kin.length
+            c = W1 * inv
+            P = np.empty((len(c), 2, 2))
+            P[:, 0, 0] = c * (1 - nx * nx)
+            P[:, 0, 1] = P[:, 1, 0] = -c * nx * nz
+            P[:, 1, 1] = c * (1 - nz * nz)
+            hess[:, 0:2, 0:2] += P
+            hess[:, 2:4, 2:4] += P
+            hess[:, 0:2, 2:4] -= P
+            hess[:, 2:4, 0:2] -= P
+            hess *= w[:, None, None]
+        V, vg, vh = _frustums(kin.x, kin.z, hessian)
+        return CellTerms(kin, resp, dl1, dl2, grad, hess, V, vg, vh)
+
+    def energy(self, q, zeta1=None, zeta2=None, phi: float = 0.0) -> float:
+        kin = self.kinematics(q)
+        resp = response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi, second=False)
+        return float(np.sum(self.weight * resp.W))
+
+    # ---------------------------------------------------------------- assembly
+    def assemble_vector(self, local: np.ndarray) -> np.ndarray:
+        return np.bincount(self._dofs_safe[self.valid], weights=local[self.valid], minlength=self.n)
+
+    def hessian_values(self, local: np.ndarray) -> np.ndarray:
+        """COO values matching (h_rows, h_cols) from local (cells, 4, 4) blocks."""
+        return local[self._hmask]
+
+    def sparse(self, local: np.ndarray, extra_diag: np.ndarray | None = None) -> sp.csc_matrix:
+        vals = self.hessian_values(local)
+        if extra_diag is not None:
+            r = np.concatenate([self.h_rows, np.arange(self.n)])
+            vals = np.concatenate([vals, extra_diag])
+            return sp.csc_matrix((vals, (r, np.concatenate([self.h_cols, np.arange(self.n)]))), shape=(self.n, self.n))
+        return sp.csc_matrix((vals, (self.h_rows, self.h_cols)), shape=(self.n, self.n))
+
+    def bordered_csc(self, local: np.ndarray, column: np.ndarray, row: np.ndarray, corner: float) -> sp.csc_matrix:
+        """[[H, column], [row^T, corner]] as CSC from the local Hessian blocks (a fixed pattern and scatter map:
+        no COO conversion per Newton step)."""
+        vals = np.concatenate([self.hessian_values(local), column, row, [corner]])
+        data = np.bincount(self._bord_map, weights=vals, minlength=self._bord_nnz)
+        return sp.csc_matrix((data, self._bord_indices, self._bord_indptr), shape=(self.n + 1, self.n + 1))
+
+    def scaled_csc(self, local: np.ndarray, shift: float) -> sp.csc_matrix:
+        """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).
+
+        One cached matrix filled in place (no constructor checks): valid until the next call."""
+        data = np.bincount(self._csc_map, weights=self.hessian_values(local) * self._csc_scale,
+                           minlength=self._csc_nnz)
+        data[self.csc_diag] -= shift
+        if self._csc_buffer is None:
+            self._csc_buffer = sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n, self.n))
+        self._csc_buffer.data[:] = data
+        return self._csc_buffer
+
+    def banded_upper(self, local: np.ndarray) -> np.ndarray:
+        """Symmetric banded storage (upper form, u = 3) for scipy.linalg's *_banded routines."""
+        vals = self.hessian_values(local)
+        ab = np.bincount(self._band_pos, weights=vals, minlength=4 * self.n + 1)[: 4 * self.n]
+        return ab.reshape(4, self.n)
+
+    # ---------------------------------------------------------------- outputs
+    def fields(self, q, zeta1=None, zeta2=None, phi: float = 0.0) -> dict:
+        """Per-node and per-cell fields for output: x, z, l1, l2, sigma1, sigma2, true field, lock."""
+        kin = self.kinematics(q)
+        return self.fields_of(kin, response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi, second=False), phi)
+
+    @staticmethod
+    def fields_of(kin: "Kinematics", resp: PointResponse, phi: float) -> dict:
+        return {"x": kin.x, "z": kin.z, "l1": kin.l1, "l2": kin.l2, "sigma1": resp.S[0], "sigma2": resp.S[1],
+                "field": phi * kin.l1 * kin.l2, "lock": resp.lock}
+
+    def pole_stretch(self, q) -> float:
+        """x_1 / X_1: the hoop stretch of the pole cell (l1 = l2 at the pole to O(dX^2))."""
+        return float(q[1] / self.grid.nodes[1]) if self.grid.cells > 1 else 1.0
+
+    def is_convex(self, q, tol: float = 1e-7) -> bool:
+        """True when the meridian's tangent angle turns one way only (no bulge, no inflection)."""
+        kin = self.kinematics(q)
+        ang = np.unwrap(np.arctan2(kin.dz, kin.dx))
+        # the pole tangent is horizontal (theta(0) = 0): a first cell that rises is a dimple
+        return bool(np.all(np.diff(np.concatenate([[0.0], ang])) <= tol))

@@ -1,0 +1,41 @@
+"""``numerics.accuracy``: the grid and tolerances that deliver a requested relative error in V.
+
+Light (numpy only): the config layer resolves the accuracy into ``numerics.cells``/``rtol``/``atol`` when a
+config is loaded, so a resolved config (an archive's, a sweep case's) says the numerics it actually ran with.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class AccuracySettings:
+    cells: int
+    rtol: float
+    atol: float
+
+
+#: Measured error model of the graded grid (``dedae bench``): the largest relative error of V(t) is
+#: C_SPACE / N^2 from the space discretisation (second order, docs/numerics.md; err_V N^2 = 3.00 on S2, the ramp to
+#: its critical voltage, and below that on S1) plus a time error of about rtol (atol = 1e-2 rtol; measured
+#: 0.3-1 rtol on S1 and S2). The space part gets SPACE_SHARE of the budget, the time part RTOL_SHARE.
+C_SPACE = 3.0
+SPACE_SHARE = 0.8
+RTOL_SHARE = 0.1
+MIN_CELLS, MAX_CELLS = 20, 4000
+
+
+def accuracy_settings(accuracy: float) -> AccuracySettings:
+    """N, rtol and atol for a requested relative error ``accuracy`` in V (numerics.accuracy).
+
+    N = ceil(sqrt(C_SPACE / (SPACE_SHARE accuracy))) cells and rtol = RTOL_SHARE accuracy, atol = 1e-2 rtol
+    (the states are O(1)). Monotone: a smaller accuracy never gives fewer cells or a looser tolerance.
+    The pole stretch converges with a larger constant (about 1.3 times V's error on S1 and S2)."""
+    n = int(np.clip(np.ceil(np.sqrt(C_SPACE / (SPACE_SHARE * accuracy))), MIN_CELLS, MAX_CELLS))
+    rtol = min(1e-3, float(f"{RTOL_SHARE * accuracy:.12g}"))  # 1e-06, not 1.0000000000000002e-06
+    return AccuracySettings(n, rtol, float(f"{rtol / 100.0:.12g}"))
+
+

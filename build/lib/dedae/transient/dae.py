@@ -1,0 +1,221 @@
+"""The viscoelastic balloon as one index-1 DAE for IDA (docs/numerics.md).
+
+State y = [q (shape, algebraic), zeta1, zeta2 (dashpot log-stretches per branch and cell, differential),
+p (pressure, algebraic; only under fixed air)]. Residual:
+
+    grad F(q, zeta, phi(t)) - p grad V(q) = 0               force balance (discrete paper 2.5, 2.6)
+    zeta' - r(q, zeta) = 0                                   dashpots (paper 2.12-2.14, log form)
+    p - p_gas(V(q)) = 0                                      gas law (paper 2.19)   [fixed air]
+
+Under pressure control p = p(t) is not a state (only what the scene needs). The Jacobian is analytic and
+sparse: a banded shape block, the dashpot blocks next to it and one pressure row and column (O(N) nonzeros),
+delivered to SUNDIALS' sparse solver in CSC order through a precomputed scatter map.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from dedae.discrete.membrane import Membrane
+from dedae.discrete.sparse import csc_scatter
+from dedae.model.loading import FixedAir, VoltageProgram
+from dedae.model.material import dashpot_rates
+
+
+@dataclass(frozen=True)
+class Layout:
+    n_shape: int
+    n_branches: int
+    n_cells: int
+    has_pressure: bool
+
+    @property
+    def n_zeta(self) -> int:
+        return self.n_branches * self.n_cells
+
+    @property
+    def size(self) -> int:
+        return self.n_shape + 2 * self.n_zeta + (1 if self.has_pressure else 0)
+
+    @property
+    def zeta1(self) -> slice:
+        return slice(self.n_shape, self.n_shape + self.n_zeta)
+
+    @property
+    def zeta2(self) -> slice:
+        return slice(self.n_shape + self.n_zeta, self.n_shape + 2 * self.n_zeta)
+
+    @property
+    def ip(self) -> int:
+        return self.size - 1
+
+    @property
+    def algebraic(self) -> np.ndarray:
+        idx = list(range(self.n_shape))
+        if self.has_pressure:
+            idx.append(self.ip)
+        return np.array(idx, dtype=int)
+
+
+class BalloonDAE:
+    """Residual, Jacobian and consistent derivatives of the balloon DAE for one scene."""
+
+    def __init__(self, membrane: Membrane, gas, voltage: VoltageProgram):
+        if membrane.material.n_branches == 0:
+            raise ValueError("a hyperelastic membrane has no differential states: use the quasi-static path")
+        self.membrane = membrane
+        self.gas = gas
+        self.voltage = voltage
+        self.fixed_air = isinstance(gas, FixedAir)
+        mat = membrane.material
+        self.layout = Layout(membrane.n, mat.n_branches, membrane.grid.cells, self.fixed_air)
+        self.eta = np.array([b.viscosity for b in mat.branches])[:, None]
+        self._build_pattern()
+
+    # ------------------------------------------------------------------ state helpers
+    def split(self, y):
+        L = self.layout
+        q = y[: L.n_shape]
+        z1 = y[L.zeta1].reshape(L.n_branches, L.n_cells)
+        z2 = y[L.zeta2].reshape(L.n_branches, L.n_cells)
+        return q, z1, z2
+
+    def pressure_of(self, t, y) -> float:
+        return float(y[self.layout.ip]) if self.fixed_air else float(self.gas.value)
+
+    def pack(self, q, z1, z2, p=None) -> np.ndarray:
+        y = np.concatenate([q, np.ravel(z1), np.ravel(z2)])
+        if self.fixed_air:
+            y = np.concatenate([y, [p if p is not None else float(self.gas.pressure(self.membrane.volume(q)))]])
+        return y
+
+    # ------------------------------------------------------------------ residual
+    def _evaluate(self, t, y, hessian: bool):
+        """Cell terms (energy and volume pieces) and pressure at (t, y): shared by residual and Jacobian."""
+        q, z1, z2 = self.split(y)
+        ct = self.membrane.cell_terms(q, z1, z2, self.voltage(t), hessian=hessian)
+        return ct, self.pressure_of(t, y)
+
+    def residual(self, t, y, yp, res):
+        L = self.layout
+        mem = self.membrane
+        ct, p = self._evaluate(t, y, hessian=False)
+        res[: L.n_shape] = mem.assemble_vector(ct.grad - p * ct.vgrad)
+        r1, r2 = dashpot_rates(mem.material, ct.resp)
+        res[L.zeta1] = yp[L.zeta1] - r1.ravel()
+        res[L.zeta2] = yp[L.zeta2] - r2.ravel()
+        if self.fixed_air:
+            res[L.ip] = p - float(self.gas.pressure(ct.volume))
+
+    # ------------------------------------------------------------------ Jacobian
+    def _build_pattern(self):
+        L = self.layout
+        mem = self.membrane
+        nb, nc = L.n_branches, L.n_cells
+        dofs = mem.dofs  # (nc, 4)
+        z1_idx = L.n_shape + np.arange(nb * nc).reshape(nb, nc)
+        z2_idx = z1_idx + L.n_zeta
+        valid = mem.valid
+        rows, cols = [mem.h_rows], [mem.h_cols]
+        # q rows, zeta columns and zeta rows, q columns: (nb, nc, 4) each, masked by valid dofs
+        vmask = np.broadcast_to(valid, (nb, nc, 4))
+        self._vmask = vmask
+        qd = np.broadcast_to(dofs, (nb, nc, 4))
+        for zidx in (z1_idx, z2_idx):
+            zc = np.broadcast_to(zidx[:, :, None], (nb, nc, 4))
+            rows.append(qd[vmask])
+            cols.append(zc[vmask])
+        for zidx in (z1_idx, z2_idx):
+            zc = np.broadcast_to(zidx[:, :, None], (nb, nc, 4))
+            rows.append(zc[vmask])
+            cols.append(qd[vmask])
+        # zeta-zeta 2x2 per branch and cell
+        for a in (z1_idx, z2_idx):
+            for b in (z1_idx, z2_idx):
+                rows.append(a.ravel())
+                cols.append(b.ravel())
+        if L.has_pressure:
+            n = L.n_shape
+            rows += [np.arange(n), np.full(n, L.ip), [L.ip]]
+            cols += [np.full(n, L.ip), np.arange(n), [L.ip]]
+        rows = np.concatenate(rows).astype(np.int64)
+        cols = np.concatenate(cols).astype(np.int64)
+        N = L.size
+        pattern, self._map, _ = csc_scatter(rows, cols, (N, N))  # triplet k -> position in the CSC data
+        self.sparsity = pattern
+        self._rows, self._cols = rows, cols
+        self.nnz = pattern.nnz
+        # lower/upper bandwidth if the state were handed to a band solver (pressure row makes it full)
+        self.lband = int(np.max(rows - cols))
+        self.uband = int(np.max(cols - rows))
+
+    def jacobian_values(self, t, y, cj):
+        """Triplet values of dF/dy + cj dF/dyp in the order of the pattern's triplets."""
+        L = self.layout
+        mem = self.membrane
+        ct, p = self._evaluate(t, y, hessian=True)
+        l1, l2 = ct.kin.l1, ct.kin.l2
+        w = mem.weight
+        a = ct.dl1 / l1[:, None]  # d e1 / d u
+        b = ct.dl2 / l2[:, None]  # d e2 / d u
+        h11, h12, h22 = ct.resp.branch_h  # (nb, nc)
+        vals = [mem.hessian_values(ct.hess - p * ct.vhess)]
+        vm = self._vmask
+        # d(grad_u)/d zeta_b1 = -w (h11 de1/du + h12 de2/du); d/d zeta_b2 = -w (h12 de1/du + h22 de2/du)
+        dz1 = -w[None, :, None] * (h11[:, :, None] * a[None] + h12[:, :, None] * b[None])
+        dz2 = -w[None, :, None] * (h12[:, :, None] * a[None] + h22[:, :, None] * b[None])
+        vals += [dz1[vm], dz2[vm]]
+        c = 1.0 / (3.0 * self.eta)  # (nb, 1)
+        A1 = c * (h11 - 0.5 * h12)  # d r1 / d e1
+        B1 = c * (h12 - 0.5 * h22)  # d r1 / d e2
+        A2 = c * (h12 - 0.5 * h11)  # d r2 / d e1
+        B2 = c * (h22 - 0.5 * h12)  # d r2 / d e2
+        dr1 = A1[:, :, None] * a[None] + B1[:, :, None] * b[None]
+        dr2 = A2[:, :, None] * a[None] + B2[:, :, None] * b[None]
+        vals += [-dr1[vm], -dr2[vm]]
+        # r depends on zeta through e = ln l - zeta
+        vals += [(cj + A1).ravel(), B1.ravel(), A2.ravel(), (cj + B2).ravel()]
+        if L.has_pressure:
+            u = mem.assemble_vector(ct.vgrad)
+            gamma = self.gas.stiffness(ct.volume)
+            vals += [-u, gamma * u, [1.0]]
+        return np.concatenate(vals)
+
+    def jacobian_csc(self, t, y, cj, out=None):
+        vals = self.jacobian_values(t, y, cj)
+        data = np.bincount(self._map, weights=vals, minlength=self.nnz)
+        if out is not None:
+            out[:] = data
+            return out
+        return data
+
+    def jacobian_matrix(self, t, y, cj) -> sp.csc_matrix:
+        J = self.sparsity.copy()
+        J.data = self.jacobian_csc(t, y, cj)
+        return J
+
+    # ------------------------------------------------------------------ consistent start
+    def consistent_yp(self, t, y) -> np.ndarray:
+        """yp with the dashpot rates and the algebraic derivatives from d/dt of the algebraic equations."""
+        import scipy.sparse.linalg as spla
+
+        L = self.layout
+        mem = self.membrane
+        q = self.split(y)[0]
+        phi = self.voltage(t)
+        ct, _ = self._evaluate(t, y, hessian=False)
+        r1, r2 = dashpot_rates(mem.material, ct.resp)
+        yp = np.zeros(L.size)
+        yp[L.zeta1] = r1.ravel()
+        yp[L.zeta2] = r2.ravel()
+        J = self.jacobian_matrix(t, y, 0.0)
+        alg = L.algebraic
+        dif = np.r_[L.zeta1, L.zeta2]
+        rhs = -(J[alg][:, dif] @ yp[dif])
+        # explicit time dependence only through phi(t), in the force rows (the first n_shape algebraic ones)
+        rhs[: L.n_shape] -= mem.electric_gradient(q, phi) * self.voltage.rate_at(t)
+        yp[alg] = spla.spsolve(J[alg][:, alg].tocsc(), rhs)
+        return yp

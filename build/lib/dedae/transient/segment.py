@@ -1,0 +1,138 @@
+"""One IDA segment: the DAE integrated from a consistent state, one step at a time, with its event functions.
+
+A run is a chain of segments (as thevenin runs one IDA per experiment step): each starts at a consistent state
+(the inflated balloon, or a landed one after a snap-through) and ends at an event, the end time or a failure.
+Between two returned steps an output is the cubic Hermite interpolant of the two points (IDA's own interpolation
+would evaluate every event function at each output), re-solved onto the equilibrium by one Newton step.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from dedae.model.material import InadmissibleState
+from dedae.transient.dae import BalloonDAE
+from dedae.transient.events import DIRECTIONS, N_EVENTS, EventSettings, event_values
+
+
+def hermite(a, b, t):
+    """Cubic Hermite interpolation at t between (t_a, y_a, y'_a) and (t_b, y_b, y'_b): fourth-order local
+    accuracy from the two points IDA returned around t."""
+    ta, ya, pa = a
+    tb, yb, pb = b
+    h = tb - ta
+    s = (t - ta) / h
+    return ((1 + 2 * s) * (1 - s) ** 2 * ya + s * (1 - s) ** 2 * h * pa
+            + s * s * (3 - 2 * s) * yb + s * s * (s - 1) * h * pb)
+
+
+class EventFunction:
+    """IDA's event function of a segment: the five event values at each state IDA asks about, and the
+    history of the fold indicator (time, value) that the fold's extrapolation reads."""
+
+    def __init__(self, dae: BalloonDAE, settings: EventSettings):
+        self.dae = dae
+        self.settings = settings
+        self.history: list[tuple[float, float]] = []
+        self._buf = np.empty(N_EVENTS)
+        self.terminal = [False] * N_EVENTS
+        self.direction = list(DIRECTIONS)
+
+    def __call__(self, t, y, yp, out):
+        dae = self.dae
+        q, z1, z2 = dae.split(y)
+        try:
+            vals, ind, _ = event_values(dae.membrane, dae.gas, q, z1, z2, dae.voltage(t), self.settings, self._buf)
+            out[:] = vals
+            self.history.append((float(t), ind))
+            if len(self.history) > 64:
+                del self.history[:32]
+        except (InadmissibleState, ValueError, np.linalg.LinAlgError):
+            out[:] = np.nan
+
+
+@dataclass(frozen=True)
+class Step:
+    """What one IDA step returned: the point (t, y, y'), IDA's status (0 a step, 2 an event, 1 tstop,
+    < 0 a failure, with its message), the events that fired and the segment's evaluation counts so far."""
+
+    t: float
+    y: np.ndarray
+    yp: np.ndarray
+    status: int
+    message: str
+    fired: np.ndarray
+    nfev: int
+    njev: int
+    repeat: bool = False  # IDA returned its current point again (after an event return): no step
+
+    @property
+    def failed(self) -> bool:
+        return self.status < 0
+
+    @property
+    def at_event(self) -> bool:
+        return self.status == 2
+
+
+def make_ida(dae: BalloonDAE, eventsfn, rtol: float, atol: float, linear_solver: str):
+    """The IDA solver of a segment, with the DAE's analytic Jacobian for the chosen linear solver."""
+    import sksundae as sun
+
+    common = dict(algebraic_idx=dae.layout.algebraic, rtol=rtol, atol=atol, eventsfn=eventsfn,
+                  num_events=N_EVENTS, max_num_steps=100000)
+    if linear_solver == "sparse":
+        def jacfn(tt, yy, yyp, res, cj, JJ):
+            dae.jacobian_csc(tt, yy, cj, JJ)
+
+        with warnings.catch_warnings():  # sksundae notes that our analytic jacfn replaces its own approximation
+            warnings.simplefilter("ignore", UserWarning)
+            return sun.ida.IDA(dae.residual, linsolver="sparse", sparsity=dae.sparsity, jacfn=jacfn, **common)
+
+    def dense_jac(tt, yy, yyp, res, cj, JJ):
+        JJ[:, :] = dae.jacobian_matrix(tt, yy, cj).toarray()
+
+    if linear_solver == "band":
+        return sun.ida.IDA(dae.residual, linsolver="band", lband=dae.lband, uband=dae.uband, jacfn=dense_jac, **common)
+    return sun.ida.IDA(dae.residual, linsolver="dense", jacfn=dense_jac, **common)
+
+
+class Segment:
+    """One IDA solve from a consistent state (t0, y0, y0'), advanced by :meth:`advance`; IDA stops at each of the
+    voltage program's breakpoints (where dphi/dt jumps) rather than stepping across."""
+
+    def __init__(self, dae: BalloonDAE, events: EventFunction, rtol: float, atol: float, linear_solver: str,
+                 t0: float, y0, yp0, t_end: float, breakpoints=()):
+        self.dae = dae
+        self.events = events
+        self.t_end = t_end
+        self.breakpoints = sorted(b for b in breakpoints if 0 < b < t_end)
+        self.solver = make_ida(dae, events, rtol, atol, linear_solver)
+        self.solver.init_step(t0, y0, yp0)
+        self.t = t0
+        self.last = (t0, y0, yp0)  # the last point returned: outputs between it and the next are interpolated
+
+    def advance(self) -> Step:
+        """One IDA step."""
+        t_next = self.t_end
+        for b in self.breakpoints:
+            if self.t < b < t_next:
+                t_next = b
+                break
+        r = self.solver.step(self.t_end, method="onestep", tstop=t_next)
+        fired = np.asarray(r.i_events)[-1] if r.i_events is not None else np.zeros(N_EVENTS)
+        t = float(r.t)
+        return Step(t, np.array(r.y, dtype=float), np.array(r.yp, dtype=float), int(r.status), str(r.message),
+                    fired, int(r.nfev), int(r.njev), repeat=int(r.status) == 0 and t <= self.t)
+
+    def accept(self, step: Step) -> None:
+        """The step's point becomes the segment's current one (after its outputs were taken)."""
+        self.t = step.t
+        self.last = (step.t, step.y, step.yp)
+
+    def interpolate(self, step: Step, t: float) -> np.ndarray:
+        """The state at t between the segment's last point and ``step`` (cubic Hermite)."""
+        return hermite(self.last, (step.t, step.y, step.yp), t)
