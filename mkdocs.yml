@@ -5,6 +5,7 @@ site_dir: outputs/site
 theme:
   name: readthedocs
   navigation_depth: 3
+  highlightjs: false   # highlight.js would come from a CDN: the site is self-contained, readable offline
 exclude_docs: |
   gallery/*.md
 nav:

@@ -94,3 +94,7 @@ def test_the_site_builds_with_warnings_as_errors(tmp_path):
                           cwd=ROOT, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (tmp_path / "site" / "api" / "index.html").read_text().count("dedae.io.config.load_config") > 0
+    # self-contained: no script or style sheet fetched from the network when the pages are read
+    remote = [(p.name, m) for p in (tmp_path / "site").rglob("*.html")
+              for m in re.findall(r'<(?:script|link)[^>]*(?:src|href)="(https?://[^"]*)"', p.read_text())]
+    assert remote == []
