@@ -341,7 +341,7 @@ def check_replaceable(path, key: str, protect=()) -> None:
     from dedae.io.config import ConfigError
 
     path = os.fspath(path)
-    allowed = "a new file, or an existing dedae archive (which is replaced)"
+    allowed = "a new file, or an existing dedae archive (which is replaced); move the file away or choose another path"
     if not os.path.lexists(path):
         return
     if os.path.isdir(path):
