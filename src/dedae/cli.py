@@ -203,15 +203,6 @@ def _fmt(v, spec=".6g") -> str:
     return str(v)
 
 
-def _study_summary(table) -> dict:
-    from dedae.io.archive import json_safe
-
-    a = table.attrs
-    return json_safe({"kind": "study", "name": table.name, "varied": table.varied, "cases": len(table.rows),
-                      "status": table.status_counts(), "dedae_version": str(a.get("dedae_version", "")),
-                      "updated": str(a.get("updated", "")), "wall_s": a.get("wall_s"), "rows": table.rows})
-
-
 STUDY_COLUMNS = ("status", "critical_kind", "critical_phi", "snap_t", "hoop_t", "short_limit_phi",
                  "long_limit_phi")
 
@@ -219,7 +210,7 @@ STUDY_COLUMNS = ("status", "critical_kind", "critical_phi", "snap_t", "hoop_t", 
 def _study_info(args, sweep) -> int:
     """``dedae info STUDY/study.h5``: the study's table, one line per case."""
     table = sweep.read_study(args.archive)
-    d = _study_summary(table)
+    d = table.summary()
     if args.json:
         print(json.dumps(d, allow_nan=False))
         return EXIT_OK

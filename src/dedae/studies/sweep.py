@@ -442,6 +442,15 @@ class StudyTable:
     rows: list
     attrs: dict
 
+    def summary(self) -> dict:
+        """The JSON object of ``dedae info STUDY/study.h5 --json`` (strict JSON types, NaN as null)."""
+        from dedae.io.archive import json_safe
+
+        a = self.attrs
+        return json_safe({"kind": "study", "name": self.name, "varied": self.varied, "cases": len(self.rows),
+                          "status": self.status_counts(), "dedae_version": str(a.get("dedae_version", "")),
+                          "updated": str(a.get("updated", "")), "wall_s": a.get("wall_s"), "rows": self.rows})
+
     def status_counts(self) -> dict:
         """How many cases have each status (``failed: ...`` and ``error: ...`` counted by their word)."""
         out: dict[str, int] = {}
