@@ -1,3 +1,0 @@
-from dedae.cli import main
-
-raise SystemExit(main())
