@@ -251,6 +251,16 @@ def cmd_plot(args) -> int:
     return EXIT_OK
 
 
+def cmd_scenes(args) -> int:
+    from dedae.io.scenes import shipped_scenes
+
+    scenes = shipped_scenes()
+    width = max((len(s.name) for s in scenes), default=0)
+    for s in scenes:  # studies are run with dedae sweep, scenes with dedae run: the kind says which
+        print(f"{s.name:<{width}s}  {s.kind:<5s}  {s.description}")
+    return EXIT_OK
+
+
 def _interrupt_on_term(signum, frame):
     raise KeyboardInterrupt
 
@@ -348,12 +358,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
 
     r = sub.add_parser("run", help="run a YAML scene and write its HDF5 archive")
-    r.add_argument("config", metavar="CONFIG", help="scene file (YAML)")
+    r.add_argument("config", metavar="CONFIG", help="scene file (YAML) or the name of a shipped scene (dedae scenes)")
     r.add_argument("-o", "--output", metavar="ARCHIVE", help="archive path (default: output.archive)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="override a config key; VALUE is YAML (repeatable)")
     r.add_argument("--quiet", "-q", action="store_true", help="no progress, no summary")
     r.set_defaults(func=cmd_run)
+
+    sc = sub.add_parser("scenes", help="the shipped scenes and studies, one line each: name, kind, description "
+                        "(dedae run NAME, dedae sweep NAME)")
+    sc.set_defaults(func=cmd_scenes)
 
     i = sub.add_parser("info", help="summarise an archive")
     i.add_argument("archive", metavar="ARCHIVE")
@@ -376,7 +390,8 @@ def build_parser() -> argparse.ArgumentParser:
     pl.set_defaults(func=cmd_plot)
 
     sw = sub.add_parser("sweep", help="a parameter study on dask.distributed: one archive per case, a table")
-    sw.add_argument("study", metavar="STUDY", help="study file (YAML): base scene, keys to vary")
+    sw.add_argument("study", metavar="STUDY", help="study file (YAML): base scene, keys to vary; or a shipped "
+                    "study's name (dedae scenes --all)")
     sw.add_argument("--workers", type=_int, default=None, help="LocalCluster worker processes (default: cores)")
     sw.add_argument("--scheduler", metavar="ADDRESS", default=None,
                     help="run on an existing dask cluster (e.g. tcp://host:8786) instead of a LocalCluster")

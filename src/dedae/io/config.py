@@ -21,6 +21,8 @@ from typing import Any, Callable, Iterable, Mapping
 
 import yaml
 
+from dedae.io.scenes import resolve_file
+
 __all__ = ["DEFAULTS", "Config", "ConfigError", "load_config", "parse_yaml", "dump_yaml"]
 
 #: Every config key with its default (docs/config.md lists them all).
@@ -171,7 +173,7 @@ class Config:
 def load_config(path_or_mapping, overrides: Iterable = ()) -> Config:
     """Load, merge with :data:`DEFAULTS`, apply ``overrides`` and validate.
 
-    ``path_or_mapping``: a YAML file path, a mapping of (possibly partial) config keys, or a :class:`Config`.
+    ``path_or_mapping``: a YAML file path, the name of a shipped scene (``dedae scenes``), a mapping of (possibly partial) config keys, or a :class:`Config`.
     ``overrides``: ``"a.b=value"`` strings (value parsed as YAML) or ``(key, value)`` pairs.
     """
     source = None
@@ -184,7 +186,7 @@ def load_config(path_or_mapping, overrides: Iterable = ()) -> Config:
         stem = DEFAULT_NAME
         explicit = set(_given(raw))
     elif isinstance(path_or_mapping, (str, os.PathLike)):
-        p = Path(path_or_mapping)
+        p = resolve_file(path_or_mapping)  # a path that exists, else a shipped scene of that name
         source, stem = str(p), p.stem
         raw = read_file(p)
         explicit = set(_given(raw))
@@ -249,7 +251,7 @@ def read_file(p: Path, kind: str = "config", mapping: str = "a YAML mapping of c
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(key, "no such file", allowed) from None
+        raise ConfigError(key, "no such file or shipped scene", allowed + " or a name listed by 'dedae scenes'") from None
     except IsADirectoryError:
         raise ConfigError(key, "is a directory", allowed) from None
     except UnicodeDecodeError:

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dedae.io.scenes import SCENES_DIR
 from dedae.plots import access as A
 from dedae.plots.paper import FIG5_P, FIG5_PHI, draw_all, result_of
 
@@ -35,7 +36,7 @@ def default_config_dir() -> Path:
     here = Path.cwd() / "configs"
     if here.is_dir():
         return here
-    return Path(__file__).resolve().parents[2] / "configs"
+    return SCENES_DIR  # the shipped scenes (the repository's configs/ is the same folder)
 
 
 def scene_files(config_dir) -> list[Path]:
@@ -266,7 +267,8 @@ def main(outdir="outputs/figures", config_dir=None, overrides=(), force=False, w
 def _cli(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dedae.figures", description=__doc__.splitlines()[0])
     ap.add_argument("outdir", nargs="?", default="outputs/figures")
-    ap.add_argument("--configs", default=None, help="folder of fig*.yaml scenes (default: ./configs)")
+    ap.add_argument("--configs", default=None,
+                    help="folder of fig*.yaml scenes (default: ./configs if there, else the shipped scenes)")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--force", action="store_true", help="re-run every scene even if its archive is up to date")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",

@@ -38,6 +38,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from dedae.io.config import Config, ConfigError, dump_yaml, load_config, read_file
+from dedae.io.scenes import resolve_file
 
 STUDY_KEYS = ("name", "base", "set", "vary", "zip", "limits", "folder")
 FINAL_PREFIXES = ("complete", "stopped", "failed")
@@ -187,7 +188,7 @@ def load_study(path_or_mapping, overrides: Iterable = (), folder: str | None = N
 
     ``overrides`` ("key=value" strings or (key, value) pairs) apply to the base scene of every case."""
     if isinstance(path_or_mapping, (str, os.PathLike)):
-        p = Path(path_or_mapping)
+        p = resolve_file(path_or_mapping)  # a path, else a shipped study of that name
         raw = read_file(p, "study", "a YAML mapping with base and vary")
         stem, root, source = p.stem, p.parent, str(p)
     else:
