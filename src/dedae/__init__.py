@@ -1,17 +1,22 @@
 """dedae: viscoelastic dielectric-elastomer balloon instabilities as an index-1 DAE on SUNDIALS IDA.
 
-Notebook use::
+From Python::
 
     import dedae
-    result = dedae.run("configs/default.yaml", overrides=["voltage.phi=0.11"])   # -> dedae.analyses.result.Result
-    again = dedae.load("outputs/default.h5")                                      # archive -> Result
+    result = dedae.run("fig09_constant_phi012_vc275", overrides=["numerics.cells=40"], archive="run.h5")
+    result                      # Result('fig09_constant_phi012_vc275', transient, 'complete', ...)
+    result.config.get("voltage.phi")
+    ds = result.to_xarray()     # xarray.Dataset over t (the optional xarray extra)
+    ds["V"].interp(t=0.5)
+    again = dedae.load("run.h5")
+    study = dedae.load_study("outputs/studies/study_fig12_fig15")   # a finished study: table and xarray
 
 Nothing heavy is imported until one of these is called.
 """
 
 from dedae.version import __version__
 
-__all__ = ["__version__", "run", "load", "load_config", "info"]
+__all__ = ["__version__", "run", "load", "load_config", "load_study", "info", "scenes"]
 
 
 def load_config(path_or_mapping, overrides=()):
@@ -21,19 +26,45 @@ def load_config(path_or_mapping, overrides=()):
     return _load_config(path_or_mapping, overrides)
 
 
-def run(config_or_path, overrides=(), **kw):
-    """Run a scene: ``config_or_path`` is a Config, a YAML path or a mapping of config keys.
+def run(config, overrides=(), archive=None, **kw):
+    """Run a scene and return its :class:`dedae.analyses.result.Result` (with ``Result.config``).
 
-    Keyword arguments (``observer``: a :class:`dedae.analyses.observer.Observer`) go to
-    :func:`dedae.studies.job.run_config`. Returns a Result; nothing is written (use
-    :func:`dedae.io.archive.write` or the CLI for an archive).
+    ``config``: a :class:`dedae.io.config.Config`, a YAML path, the name of a shipped scene (:func:`scenes`)
+    or a mapping of config keys. ``overrides``: ``"key=value"`` strings or ``(key, value)`` pairs, as
+    ``--set``. ``archive``: a path writes the HDF5 archive there, checkpointed during the run like ``dedae
+    run``'s (None: nothing is written; ``Result.save`` can write it later). Other keyword arguments
+    (``observer``: a :class:`dedae.analyses.observer.Observer`) go to :func:`dedae.studies.job.run_config`.
+    Bad input raises :class:`dedae.io.config.ConfigError`.
     """
     from dedae.io.config import Config
-    from dedae.studies.job import run_config
+    from dedae.studies import job
 
-    if not isinstance(config_or_path, Config) or overrides:
-        config_or_path = load_config(config_or_path, overrides)
-    return run_config(config_or_path, **kw)
+    cfg = config
+    if not isinstance(cfg, Config) or overrides:
+        cfg = load_config(cfg, overrides)
+    if archive is None:
+        return job.run_config(cfg, **kw)
+    import os
+
+    folder = os.path.dirname(os.path.abspath(os.fspath(archive)))
+    os.makedirs(folder, exist_ok=True)
+    return job.run_to_archive(cfg, os.fspath(archive), {"command": "dedae.run", "cwd": os.getcwd(),
+                                                        "config_file": cfg.source})
+
+
+def scenes():
+    """The shipped scenes and studies (:class:`dedae.io.scenes.Scene`: name, kind, description, path)."""
+    from dedae.io.scenes import shipped_scenes
+
+    return shipped_scenes()
+
+
+def load_study(folder):
+    """A finished study (the folder ``dedae sweep`` wrote, or its ``study.h5``) as a
+    :class:`dedae.studies.table.StudyTable`: ``.rows``, ``.to_pandas()``, ``.to_xarray()`` over its varied keys."""
+    from dedae.studies.table import load_study_table
+
+    return load_study_table(folder)
 
 
 def load(path):

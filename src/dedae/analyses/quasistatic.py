@@ -54,7 +54,16 @@ def run_quasistatic(scene, observer: Observer = SILENT) -> Result:
     """A hyperelastic (or frozen) balloon under a voltage program: continuation in phi with jumps.
 
     The inflation is instantaneous (xi = 1); the path follows the short-time (xi = 1) or, for a viscoelastic
-    membrane, optionally the long-time (xi = l) equilibria with the same amount of air."""
+    membrane, optionally the long-time (xi = l) equilibria with the same amount of air. Under ``analysis:
+    quasistatic`` the Result is over phi, its independent variable (:meth:`Result.on_phi_axis`: no time
+    exists); a hyperelastic membrane under ``analysis: transient`` keeps the program's time, which is real
+    there (the membrane follows the voltage instantly)."""
+    result = _run_path(scene, observer)
+    return result.on_phi_axis() if scene.analysis == "quasistatic" else result
+
+
+def _run_path(scene, observer: Observer) -> Result:
+    """The continuation of :func:`run_quasistatic`, its states labelled by the program's time."""
     short = scene.material.short_time()
     if short.n_branches:
         raise ValueError("quasistatic analysis needs a hyperelastic membrane (material.k = 1) or equal Jlim")

@@ -9,9 +9,11 @@ Layout (everything dimensionless; every dataset has ``units`` and ``description`
                                   info (JSON), provenance_extra (JSON)
     /X        (X)          node coordinates, dimension scale
     /X_mid    (X_mid)      cell midpoints, dimension scale
-    /t        (t)          output times, dimension scale
+    /t        (t)          output times, dimension scale (runs in time)
+    /phi      (phi)        instead of /t for a quasi-static path: its independent variable, the voltage phi
+                           (that analysis has no time; the root attribute ``axis`` names the one present)
     /branch   (branch)     Maxwell branch index, dimension scale (only with dashpot fields)
-    /scalars/<name>        (t)                       V, p, phi, pole_stretch, potential, stability
+    /scalars/<name>        (t)                       V, p, phi, pole_stretch, potential, stability  ((phi) on a path)
     /fields/<name>         (t, X) or (t, X_mid)      x, z; l1, l2, sigma1, sigma2, field  (chunked, gzip)
     /fields/<name>         (t, branch, X_mid)        xi1, xi2                             (chunked, gzip)
     /events                attrs: json (the list of Event.as_dict()); table columns over dimension scale
@@ -43,8 +45,9 @@ from typing import Any
 
 import numpy as np
 
-from dedae.analyses.result import (BRANCH_FIELDS, CELL_FIELDS, NODE_FIELDS, SCALAR_META, Curve, Event, Result,
-                          SolverStats)
+from dedae.analyses.result import (AXES, BRANCH_FIELDS, CELL_FIELDS, NODE_FIELDS, SCALAR_META, Curve, Event,
+                                   Result, SolverStats, register_archive_writer)
+from dedae.io.config import Config, ConfigError, load_config, parse_yaml
 
 __all__ = ["write", "load", "info", "ArchiveError", "FORMAT", "FORMAT_VERSION"]
 
@@ -130,12 +133,42 @@ def _attr_text(v) -> str:
 
 # ----------------------------------------------------------------------------------------- write
 
-def write(result: Result, path, config_yaml: str, provenance_extra: dict | None = None) -> str:
+def write(result: Result, path, config=None, provenance_extra: dict | None = None) -> str:
     """Write ``result`` to ``path`` atomically (temporary file in the same folder, then ``os.replace``).
 
-    Returns the path written. The folder must exist.
+    ``config``: the :class:`~dedae.io.config.Config` of the run or its YAML text (``Config.yaml``); None takes
+    ``result.config``. Anything else (a Config's repr, a YAML scalar) is refused with a ValueError, so that the
+    archive's ``config_yaml`` can always be rerun. Returns the path written. The folder must exist.
     """
+    config_yaml = _config_text(result if config is None else config)
     return write_h5_atomic(path, lambda f: _write_into(f, result, config_yaml, provenance_extra or {}))
+
+
+def _config_text(config) -> str:
+    """The YAML text of a Config, a Result's config, or YAML text that is a mapping ("" when there is none)."""
+    if isinstance(config, Result):
+        config = config.config
+        if config is None:
+            return ""
+    if isinstance(config, Config):
+        return config.yaml
+    if not isinstance(config, str):
+        raise ValueError(f"config: a {type(config).__name__}; allowed: a dedae Config or its YAML text")
+    try:
+        data = parse_yaml(config, "config") if config.strip() else {}
+    except ConfigError:
+        data = None
+    if not isinstance(data, dict):
+        raise ValueError(f"config: {config[:60]!r} is not the YAML mapping of a config; "
+                         "allowed: a dedae Config or its YAML text (Config.yaml)")
+    return config
+
+
+def _save(result: Result, path: str) -> str:
+    return write(result, path)
+
+
+register_archive_writer(_save)  # Result.save (the analyses stage cannot import this one)
 
 
 def write_h5_atomic(path, fill) -> str:
@@ -234,7 +267,10 @@ def _write_into(f, r: Result, config_yaml: str, extra: dict) -> None:
     t = np.asarray([] if r.t is None else r.t, dtype=np.float64).ravel()
     sX = _scale(f, "X", X, "Lagrangian coordinate X of the nodes (0: pole, 1: clamped edge)")
     sXm = _scale(f, "X_mid", 0.5 * (X[1:] + X[:-1]) if X.size else X, "Lagrangian coordinate of the cell midpoints")
-    st = _scale(f, "t", t, "output time t/t_v (output times and event instants, sorted)")
+    a["axis"] = r.axis
+    if r.axis == "phi":  # a quasi-static path: phi is its independent variable and no time exists
+        t = np.asarray(r.scalars.get("phi", t), dtype=np.float64).ravel()
+    st = _scale(f, r.axis, t, AXES[r.axis])
 
     g = f.create_group("scalars")
     for name, v in (r.scalars or {}).items():
@@ -332,7 +368,8 @@ def load(path) -> Result:
 def _load(f) -> Result:
     a = f.attrs
     X = f["X"][...]
-    t = f["t"][...]
+    axis = _axis(f)
+    t = f[axis][...]
     scalars = {k: v[...] for k, v in f["scalars"].items()}
     nodes, cells, branches = {}, {}, {}
     for name, ds in f["fields"].items():
@@ -359,7 +396,24 @@ def _load(f) -> Result:
     return Result(name=_attr_text(a["name"]), analysis=_attr_text(a["analysis"]), status=_attr_text(a["status"]),
                   X=X, t=t, scalars=scalars, nodes=nodes, cells=cells, branches=branches, events=events,
                   curve=curve, critical=json.loads(_attr_text(a.get("critical", "null"))), solver=solver,
-                  info=json.loads(_attr_text(a.get("info", "{}"))))
+                  info=json.loads(_attr_text(a.get("info", "{}"))), axis=axis,
+                  config=_config_of(_attr_text(a.get("config_yaml", ""))))
+
+
+def _axis(f) -> str:
+    """The independent variable of an archive: its ``axis`` attribute (archives before it: ``t``)."""
+    axis = _attr_text(f.attrs.get("axis", "t"))
+    return axis if axis in AXES and axis in f else "t"
+
+
+def _config_of(text: str):
+    """The archive's config, validated again (None when it has none or this version no longer accepts it)."""
+    if not text.strip():
+        return None
+    try:
+        return load_config(parse_yaml(text, "config_yaml"))
+    except ConfigError:
+        return None
 
 
 def _event(d: dict) -> Event:
@@ -375,13 +429,15 @@ def info(path) -> dict:
 
 def _info(f) -> dict:
     a = f.attrs
-    t = f["t"][...]
+    axis = _axis(f)
+    t = f[axis][...]
     sc = f["scalars"]
     n = len(t)
-    final = {"t": float(t[-1]) if n else float("nan")}
+    timed = axis == "t"  # a quasi-static path has no time: its final and sample times are null
+    final = {"t": float(t[-1]) if (n and timed) else float("nan")}
     for k in SUMMARY_SCALARS:
         final[k] = float(sc[k][-1]) if (k in sc and n and sc[k].shape[0] == n) else float("nan")
-    samples = {"t": t.tolist()}
+    samples = {"t": t.tolist() if timed else [None] * n}
     for k in SUMMARY_SCALARS:
         samples[k] = sc[k][...].tolist() if k in sc else []
     curve = None
@@ -406,6 +462,7 @@ def _info(f) -> dict:
         "status": _attr_text(a["status"]),
         "name": _attr_text(a["name"]),
         "analysis": _attr_text(a["analysis"]),
+        "axis": axis,
         "final": final,
         "events": json.loads(_attr_text(f["events"].attrs["json"])),
         "critical": json.loads(_attr_text(a.get("critical", "null"))),

@@ -153,7 +153,7 @@ def _before_after(res):
     jump), else around the steepest growth (last state before it, first state after V grew through it)."""
     if res is None or len(res.t) == 0:
         return None, None, None
-    snaps = [(ev, ib, ia) for ev, ib, ia in A.jump_pairs(res) if ev.t > 0 and ib is not None and ia is not None]
+    snaps = [(ev, ib, ia) for ev, ib, ia in A.jump_pairs(res) if ev.after_start and ib is not None and ia is not None]
     if snaps:
         _, ib, ia = snaps[0]
         return ib, ia, "snap"

@@ -217,7 +217,7 @@ def summary(runs, out, notes, total_s) -> str:
             r = result_of(runs, f"{fig}_{tag}_vc{vc}")
             c = (r.critical or {}) if r is not None else {}
             cell = f"{_g(c.get('phi'))} ({c.get('kind', 'none')})" if c else "none"
-            snaps = [e for e in (r.events if r is not None else ()) if e.kind == "snap_through" and e.t > 0]
+            snaps = [e for e in (r.events if r is not None else ()) if e.kind == "snap_through" and e.after_start]
             cell += (f"; first snap at phi = {_g(snaps[0].phi)}, V {_g(snaps[0].data.get('V_before'))} -> "
                      f"{_g(snaps[0].data.get('V_after'))}" if snaps else "; no snap-through")
             row.append(cell)

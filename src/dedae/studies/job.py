@@ -26,11 +26,12 @@ class FinalWriteError(OSError):
 
 
 def run_config(cfg, observer: Observer = SILENT) -> Result:
-    """Run a validated config (:class:`dedae.io.config.Config`) and return its Result; nothing is written."""
+    """Run a validated config (:class:`dedae.io.config.Config`) and return its Result (carrying ``cfg`` as
+    ``Result.config``); nothing is written."""
     from dedae.analyses.run import run_scene  # at call time: the solvers are heavy
     from dedae.analyses.scene import scene_from
 
-    return run_scene(scene_from(cfg), observer)
+    return dataclasses.replace(run_scene(scene_from(cfg), observer), config=cfg)
 
 
 class JobObserver(Observer):

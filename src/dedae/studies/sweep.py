@@ -339,7 +339,9 @@ def row_of(path: str) -> dict:
         row.update(critical_kind=c.get("kind", ""), critical_phi=c.get("phi"), critical_t=c.get("t"),
                    critical_V=c.get("V"), creep_growth_phi=c.get("after_creep_growth_phi"),
                    critical_sharpness=c.get("sharpness"))
-    snaps = [e for e in d["events"] if e["kind"] == "snap_through" and e["t"] > 0]
+    # a quasi-static path (limit rows) has no time: its t is null, its snaps are those past the inflation
+    snaps = [e for e in d["events"] if e["kind"] == "snap_through"
+             and (e["t"] > 0 if e["t"] is not None else (e.get("stage") != "inflation" and e["phi"] > 0))]
     if snaps:
         e = snaps[0]
         row.update(snap_t=e["t"], snap_phi=e["phi"], snap_V_before=e.get("V_before"), snap_V_after=e.get("V_after"))
