@@ -243,10 +243,12 @@ def cmd_plot(args) -> int:
     if not outdir:
         stem = os.path.splitext(os.path.basename(args.archive))[0]
         outdir = os.path.join(os.path.dirname(args.archive), f"{stem}_plots")
+    if args.dpi is not None and not 10 <= args.dpi <= 2400:
+        raise ConfigError("--dpi", f"{args.dpi} is out of range", "an integer in [10, 2400]")
     check_output_dir(outdir, "-o")
 
     plots = _lazy("dedae.plots.results", "plotting")
-    for p in plots.plot_archive(args.archive, outdir):
+    for p in plots.plot_archive(args.archive, outdir, file_format=args.format, dpi=args.dpi):
         print(p)
     return EXIT_OK
 
@@ -387,6 +389,9 @@ def build_parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="the figures that fit an archive's analysis")
     pl.add_argument("archive", metavar="ARCHIVE")
     pl.add_argument("-o", "--output", metavar="DIR", help="output folder (default: <archive stem>_plots)")
+    pl.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
+                    help="file format of the figures (default: png; pdf and svg are vector graphics)")
+    pl.add_argument("--dpi", type=_int, default=None, help="resolution of png figures (default: 150)")
     pl.set_defaults(func=cmd_plot)
 
     sw = sub.add_parser("sweep", help="a parameter study on dask.distributed: one archive per case, a table")

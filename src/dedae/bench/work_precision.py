@@ -432,18 +432,18 @@ def _plots(out: Path, rows, scenes) -> None:
                 ax.loglog([r["wall_s"] for r in sel], [r["err_event"] for r in sel], "o-", label="fold pressure")
                 ax.loglog([r["wall_s"] for r in sel], [r["err_V"] for r in sel], "s-", label=f"V at p = {P_FIX:g}")
                 for r in sel:
-                    ax.annotate(str(r["cells"]), (r["wall_s"], r["err_event"]), fontsize=7)
+                    ax.annotate(str(r["cells"]), (r["wall_s"], r["err_event"]), fontsize="x-small")
                 ax.set_ylabel("relative error")
             else:
                 for rtol in sorted({r["rtol"] for r in sel}, reverse=True):
                     sub = [r for r in sel if r["rtol"] == rtol]
                     ax.loglog([r["wall_s"] for r in sub], [r["err_V"] for r in sub], "o-", label=f"rtol {rtol:g}")
                     for r in sub:
-                        ax.annotate(str(r["cells"]), (r["wall_s"], r["err_V"]), fontsize=7)
+                        ax.annotate(str(r["cells"]), (r["wall_s"], r["err_V"]), fontsize="x-small")
                 ax.set_ylabel("max relative error in V(t)")
             ax.set_xlabel("wall time [s]")
             ax.set_title(f"{s} work-precision (labels: N)")
-            ax.legend(fontsize=7)
+            ax.legend(fontsize="x-small")
             save(fig, out / f"work_precision_{s}.png")
             release(fig)
     except Exception:  # a plot failure must not lose the numbers

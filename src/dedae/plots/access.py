@@ -14,7 +14,7 @@ from dedae.plots.common import SYM_PHI, SYM_T
 
 
 def no_data(ax, text: str = "no data") -> None:
-    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize=12, color="0.4")
+    ax.text(0.5, 0.5, text, ha="center", va="center", transform=ax.transAxes, fontsize="large", color="0.4")
 
 
 def fmt(v: float) -> str:

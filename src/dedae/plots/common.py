@@ -1,23 +1,31 @@
-"""Figure plumbing shared by every plot: Agg figures not registered with pyplot, saving, colours, labels."""
+"""Figure plumbing shared by every plot: Agg figures not registered with pyplot, saving, colours, labels.
+
+Labels say the quantity in words and its scale (every quantity is dimensionless: the scale is its unit, e.g.
+volume in units of R^3, time in units of the viscous time t_v). No font is set here: sizes are relative
+("small"), so a matplotlib style or rcParams decide.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-DPI = 130
+#: resolution of raster figures (png) unless asked otherwise (``dedae plot --dpi``)
+DPI = 150
+#: the file formats ``dedae plot --format`` writes
+FORMATS = ("png", "pdf", "svg")
 
-LABEL_V = r"$V/R^3$"
-LABEL_P = r"$pR/\mu H$"
-LABEL_PHI = r"$\Phi/H\sqrt{\mu/\varepsilon}$"
-LABEL_T = r"$t/t_v$"
-LABEL_X = r"$x/R$"
-LABEL_Z = r"$z/R$"
-LABEL_XREF = r"$X/R$"
+LABEL_V = r"volume $V/R^3$"
+LABEL_P = r"pressure $pR/\mu H$"
+LABEL_PHI = r"voltage $\Phi/(H\sqrt{\mu/\varepsilon})$"
+LABEL_T = r"time $t/t_v$"
+LABEL_X = r"radial position $x/R$"
+LABEL_Z = r"height $z/R$"
+LABEL_XREF = r"material coordinate $X$ (0 pole, 1 clamp)"
 LABEL_CELL = {
-    "l1": r"$\lambda_1$",
-    "l2": r"$\lambda_2$",
-    "sigma1": r"$\sigma_1/\mu$",
-    "sigma2": r"$\sigma_2/\mu$",
+    "l1": r"meridional stretch $\lambda_1$",
+    "l2": r"hoop stretch $\lambda_2$",
+    "sigma1": r"meridional stress $\sigma_1/\mu$",
+    "sigma2": r"hoop stress $\sigma_2/\mu$",
 }
 SYM_T = r"$t/t_v$"
 SYM_PHI = r"$\Phi$"
@@ -34,15 +42,43 @@ def new_figure(nrows: int = 1, ncols: int = 1, figsize=(6.0, 4.5), **kw):
     return fig, axes
 
 
-def save(fig, path) -> str:
+def on_axes(ax, nrows: int = 1, ncols: int = 1, figsize=(6.0, 4.5), **kw):
+    """(figure, 2-D array of axes, owned): the caller's axes (``ax``: one Axes, or nrows x ncols of them),
+    or a new figure's (``owned`` True: the plot may lay it out)."""
+    import numpy as np
+
+    if ax is None:
+        fig, axes = new_figure(nrows, ncols, figsize=figsize, **kw)
+        return fig, axes, True
+    axes = np.asarray(ax, dtype=object).reshape(-1)
+    if axes.size != nrows * ncols:
+        raise ValueError(f"ax: {axes.size} axes given; allowed: {nrows * ncols} (a {nrows} x {ncols} grid)")
+    return axes[0].figure, axes.reshape(nrows, ncols), False
+
+
+def finish(fig, owned: bool, path=None, dpi=None):
+    """Lay out a figure the plot made itself, write it to ``path`` if given; returns the figure."""
+    if owned:
+        try:
+            fig.tight_layout()
+        except Exception:  # tight_layout can fail on degenerate axes; the figure is still worth having
+            pass
+    if path is not None:
+        save(fig, path, dpi=dpi, layout=False)
+    return fig
+
+
+def save(fig, path, dpi=None, layout: bool = True) -> str:
+    """Write ``fig`` to ``path``; the format is the path's suffix (png, pdf, svg), ``dpi`` that of rasters."""
     path = Path(path)
     if path.parent and not path.parent.exists():
         path.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        fig.tight_layout()
-    except Exception:  # tight_layout can fail on degenerate axes; the figure is still worth writing
-        pass
-    fig.savefig(path, dpi=DPI)
+    if layout:
+        try:
+            fig.tight_layout()
+        except Exception:  # tight_layout can fail on degenerate axes; the figure is still worth writing
+            pass
+    fig.savefig(path, dpi=dpi or DPI)
     return str(path)
 
 

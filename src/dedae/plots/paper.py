@@ -101,13 +101,13 @@ def _vt(ax, items, marks=None):
         if marks and lab in marks:
             for j, i in enumerate(marks[lab]):
                 ax.plot([t[i]], [V[i]], "o", mfc="white", mec=cols[k], ms=5, zorder=6)
-                ax.annotate(str(j + 1), (t[i], V[i]), textcoords="offset points", xytext=(3, -9), fontsize=6,
+                ax.annotate(str(j + 1), (t[i], V[i]), textcoords="offset points", xytext=(3, -9), fontsize="x-small",
                             color=cols[k])
     ax.plot([], [], "v", color="0.5", mec="k", label="hoop stress turns compressive")
     ax.set_xlabel(C.LABEL_T)
     ax.set_ylabel(C.LABEL_V)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
+    ax.legend(fontsize="x-small", loc="best")
 
 
 def _profiles(ax, res, idx, styles=None, cmap_offset=0, label_fn=None):
@@ -127,7 +127,7 @@ def _profiles(ax, res, idx, styles=None, cmap_offset=0, label_fn=None):
     ax.set_xlabel(C.LABEL_X)
     ax.set_ylabel(C.LABEL_Z)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=6, loc="upper right", ncol=1)
+    ax.legend(fontsize="x-small", loc="upper right", ncol=1)
 
 
 def _shape_times(res, k=6) -> list[int]:
@@ -193,7 +193,7 @@ def _field_panels(axes, items, names=("l1", "l2", "sigma1", "sigma2")):
         ax.set_ylabel(C.LABEL_CELL.get(name, name))
         ax.set_xlabel(C.LABEL_XREF)
         ax.grid(alpha=0.3)
-    np.ravel(axes)[0].legend(fontsize=6, loc="best")
+    np.ravel(axes)[0].legend(fontsize="x-small", loc="best")
 
 
 # ============================================================================================ figures
@@ -212,8 +212,8 @@ def fig04(runs, out, notes):
     fig, axes = _new(1, 2, figsize=(11.5, 4.6))
     P.draw_pv_curves(axes[0, 0], curves, gas, xlim=(0, 150), ylim=(0, 2.6))
     P.draw_pv_curves(axes[0, 1], curves, gas, xlim=(0, 20), ylim=(0, 2.1))
-    axes[0, 0].set_title("fig. 4: hyperelastic (k = 1) p-V curves", fontsize=9)
-    axes[0, 1].set_title("zoom V < 20", fontsize=9)
+    axes[0, 0].set_title("fig. 4: hyperelastic (k = 1) p-V curves", fontsize="small")
+    axes[0, 1].set_title("zoom V < 20", fontsize="small")
     return [_save(fig, out / "fig04_pv_hyperelastic.png")]
 
 
@@ -249,7 +249,7 @@ def fig05(runs, out, notes, cache_dir):
         shapes.append({"x": r["x"], "z": r["z"], "convex": bool(r["convex"]), "V": r["V"],
                        "label": f"{chr(ord('A') + k)} (index {int(r['morse_index'])})"})
     notes["fig05"] = rows
-    return [P.plot_equilibrium_shapes(shapes, out / "fig05_equilibria_phi017_p147.png", same_scale=False)]
+    return [_save(P.plot_equilibrium_shapes(shapes, same_scale=False), out / "fig05_equilibria_phi017_p147.png")]
 
 
 def fig06(runs, out, notes):
@@ -273,9 +273,9 @@ def fig06(runs, out, notes):
                 ph = runs[n]["config"].get("air.pressure")
                 ax.axhline(float(ph), color="C3", ls="--", lw=0.8)
                 ax.annotate(f"p = {float(ph):g} held (fig. 7a)", (xl[1], float(ph)), xytext=(-110, 3),
-                            textcoords="offset points", fontsize=7, color="C3")
-    axes[0, 0].set_title("fig. 6: k = 0.5, phi = 0, short- and long-time limits", fontsize=9)
-    axes[0, 1].set_title("zoom V < 30", fontsize=9)
+                            textcoords="offset points", fontsize="x-small", color="C3")
+    axes[0, 0].set_title("fig. 6: k = 0.5, phi = 0, short- and long-time limits", fontsize="small")
+    axes[0, 1].set_title("zoom V < 30", fontsize="small")
     return [_save(fig, out / "fig06_pv_short_long.png")]
 
 
@@ -286,7 +286,7 @@ def fig07(runs, out, notes):
     fig, axes = _new(2, 2, figsize=(11.5, 9.0))
     _vt(axes[0, 0], [(result_of(runs, n), f"p = {float(runs[n]['config'].get('air.pressure')):g} (held)")
                      for n in sorted(press, key=lambda n: float(runs[n]["config"].get("air.pressure")))])
-    axes[0, 0].set_title("(a) constant pressure, phi = 0", fontsize=9)
+    axes[0, 0].set_title("(a) constant pressure, phi = 0", fontsize="small")
     axes[0, 0].set_yscale("log")
     lab = {n: rf"$V_c$ = {float(runs[n]['config'].get('air.chamber_volume')):g}" for n in fixed}
     sel = {}
@@ -295,12 +295,12 @@ def fig07(runs, out, notes):
         if r is not None:
             sel[n] = _shape_times(r)
     _vt(axes[0, 1], [(result_of(runs, n), lab[n]) for n in fixed], marks={lab[n]: sel[n] for n in sel})
-    axes[0, 1].set_title("(b) fixed air, p0 = 1.2, phi = 0", fontsize=9)
+    axes[0, 1].set_title("(b) fixed air, p0 = 1.2, phi = 0", fontsize="small")
     axes[0, 1].set_yscale("log")
     for ax, n, tag in ((axes[1, 0], "fig07_relax_fixed_vc500", "(c)"), (axes[1, 1], "fig07_relax_fixed_vc5000", "(d)")):
         r = result_of(runs, n)
         _profiles(ax, r, sel.get(n, []), styles=_after_styles(r, sel.get(n, [])))
-        ax.set_title(f"{tag} shapes, {lab.get(n, n)}", fontsize=9)
+        ax.set_title(f"{tag} shapes, {lab.get(n, n)}", fontsize="small")
     return [_save(fig, out / "fig07_relaxation_phi0.png")]
 
 
@@ -335,8 +335,8 @@ def fig08(runs, out, notes):
     fig, axes = _new(1, 2, figsize=(11.5, 4.6))
     P.draw_pv_curves(axes[0, 0], curves, gas, xlim=(0, 150), ylim=(0, 2.1), colors=cols)
     P.draw_pv_curves(axes[0, 1], curves, gas, xlim=(0, 20), ylim=(0, 2.1), colors=cols)
-    axes[0, 0].set_title("fig. 8: k = 0.5, short/long-time limits with voltage", fontsize=9)
-    axes[0, 1].set_title("zoom V < 20", fontsize=9)
+    axes[0, 0].set_title("fig. 8: k = 0.5, short/long-time limits with voltage", fontsize="small")
+    axes[0, 1].set_title("zoom V < 20", fontsize="small")
     return [_save(fig, out / "fig08_pv_voltage.png")]
 
 
@@ -358,11 +358,11 @@ def fig09_11(runs, out, notes):
             sel[n] = _shape_times(r)
             marks[lab] = sel[n]
         _vt(axes[row, 0], items, marks)
-        axes[row, 0].set_title(f"({'ad'[row]}) V-t, Vc = {vc}, p0 = 1.9, k = 0.5", fontsize=9)
+        axes[row, 0].set_title(f"({'ad'[row]}) V-t, Vc = {vc}, p0 = 1.9, k = 0.5", fontsize="small")
         for col, (n, phi) in enumerate(_fig9_names(vc)):
             r = result_of(runs, n)
             _profiles(axes[row, col + 1], r, sel[n], styles=_after_styles(r, sel[n]))
-            axes[row, col + 1].set_title(f"({'bcef'[2 * row + col]}) shapes, phi = {phi:g}, Vc = {vc}", fontsize=9)
+            axes[row, col + 1].set_title(f"({'bcef'[2 * row + col]}) shapes, phi = {phi:g}, Vc = {vc}", fontsize="small")
     written.append(_save(fig, out / "fig09_constant_voltage.png"))
     # fig. 10: pole stretch and dashpot stretches
     fig, axes = _new(1, 2, figsize=(11.5, 4.6))
@@ -376,16 +376,20 @@ def fig09_11(runs, out, notes):
             col = f"C{k}"
             A.plot_series(ax, t, A.scalar(r, "pole_stretch"), breaks, color=col,
                            label=rf"$\lambda$ pole, $\Phi$ = {phi:g}")
-            if r.branches:
-                xi1 = np.asarray(r.branches["xi1"])[:, 0, 0]
-                xi2 = np.asarray(r.branches["xi2"])[:, 0, 0]
-                _series(ax, t, xi1, breaks, col, rf"$\xi_1$ pole, $\Phi$ = {phi:g}", "--", 1.2)
-                _series(ax, t, xi2, breaks, col, rf"$\xi_2$ pole, $\Phi$ = {phi:g}", ":", 1.2)
+            if r.branches:  # at the pole xi1 = xi2 by symmetry: one curve there, the pair where they differ
+                away = int(np.argmin(np.abs(np.asarray(r.X_mid) - P.XI_AWAY_X)))
+                xi1 = np.asarray(r.branches["xi1"])[:, 0, :]
+                xi2 = np.asarray(r.branches["xi2"])[:, 0, :]
+                _series(ax, t, xi1[:, 0], breaks, col, rf"$\xi_1 = \xi_2$ pole, $\Phi$ = {phi:g}", "--", 1.2)
+                _series(ax, t, xi1[:, away], breaks, col, rf"$\xi_1$ at $X$ = {P.XI_AWAY_X:g}, $\Phi$ = {phi:g}",
+                        "-.", 1.0)
+                _series(ax, t, xi2[:, away], breaks, col, rf"$\xi_2$ at $X$ = {P.XI_AWAY_X:g}, $\Phi$ = {phi:g}",
+                        ":", 1.0)
         ax.set_xlabel(C.LABEL_T)
-        ax.set_ylabel(r"stretch at the centre")
-        ax.set_title(f"{tag} fig. 10: Vc = {vc}", fontsize=9)
+        ax.set_ylabel(r"stretch $\lambda$, dashpot stretch $\xi$")
+        ax.set_title(f"{tag} fig. 10: Vc = {vc}", fontsize="small")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
+        ax.legend(fontsize="x-small")
     written.append(_save(fig, out / "fig10_pole_stretch_xi.png"))
     # fig. 11: stresses at Vc = 275, at the marked times of fig. 9d
     fig, axes = _new(2, 2, figsize=(11.0, 8.0))
@@ -405,8 +409,8 @@ def fig09_11(runs, out, notes):
             ax.set_ylabel(C.LABEL_CELL[name])
             ax.set_xlabel(C.LABEL_XREF)
             ax.grid(alpha=0.3)
-            ax.set_title(f"({'abcd'[2 * row + col]}) phi = {phi:g}, Vc = 275", fontsize=9)
-        axes[row, 0].legend(fontsize=6)
+            ax.set_title(f"({'abcd'[2 * row + col]}) phi = {phi:g}, Vc = 275", fontsize="small")
+        axes[row, 0].legend(fontsize="x-small")
     written.append(_save(fig, out / "fig11_stresses_vc275.png"))
     return written
 
@@ -445,8 +449,8 @@ def fig_ramps(runs, out, notes, vc, figs):
     ax.set_ylabel(C.LABEL_V)
     ax.grid(alpha=0.3)
     ax.plot([], [], "*", color="0.5", mec="k", ms=9, label="steepest growth max dV/dphi (run's critical)")
-    ax.legend(fontsize=6.5, loc="upper left")
-    ax.set_title(f"fig. {f_vphi}: voltage ramps, Vc = {vc}, p0 = 1.9", fontsize=9)
+    ax.legend(fontsize="x-small", loc="upper left")
+    ax.set_title(f"fig. {f_vphi}: voltage ramps, Vc = {vc}, p0 = 1.9", fontsize="small")
     written.append(_save(fig, out / f"fig{f_vphi}_volume_voltage_vc{vc}.png"))
     # shapes before / after
     fig, axes = _new(1, 3, figsize=(14.0, 4.6))
@@ -456,19 +460,19 @@ def fig_ramps(runs, out, notes, vc, figs):
         ax = axes[0, k]
         if ib is None:
             A.no_data(ax, "no snap-through / growth")
-            ax.set_title(lab, fontsize=9)
+            ax.set_title(lab, fontsize="small")
             stress_items.append((None, []))
             continue
         phis = A.scalar(r, "phi")
         lbl = lambda j, i, kind=kind, phis=phis: f"{'before' if j == 0 else 'after'} ({kind}), phi = {phis[i]:.4f}, V = {A.scalar(r, 'V')[i]:.3g}"
         _profiles(ax, r, [ib, ia], styles=["-", "--"], label_fn=lbl)
-        ax.set_title(f"({'abc'[k]}) {lab}, Vc = {vc}", fontsize=9)
+        ax.set_title(f"({'abc'[k]}) {lab}, Vc = {vc}", fontsize="small")
         stress_items.append((r, [(ib, "-", f"{lab}: before"), (ia, "--", f"{lab}: after")]))
     written.append(_save(fig, out / f"fig{f_shapes}_shapes_vc{vc}.png"))
     # stretches and stresses
     fig, axes = _new(2, 2, figsize=(11.0, 8.0))
     _field_panels(axes, stress_items)
-    fig.suptitle(f"fig. {f_stress}: before (solid) / after (dashed) the snap-through, Vc = {vc}", fontsize=9)
+    fig.suptitle(f"fig. {f_stress}: before (solid) / after (dashed) the snap-through, Vc = {vc}", fontsize="small")
     written.append(_save(fig, out / f"fig{f_stress}_stresses_vc{vc}.png"))
     return written
 

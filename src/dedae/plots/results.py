@@ -1,12 +1,17 @@
 """Figures of a run (the paper's figs. 4-17), drawn from :class:`dedae.analyses.result.Result` objects.
 
-One function per figure kind; each takes results (not files) and an output path and returns the path of the PNG
-it wrote.  :func:`plot_result` picks the figures that fit a result's analysis, :func:`plot_archive` does the same
-for an archive on disk.
+One function per figure kind; each takes results (not files), draws on the caller's axes (``ax=``) or on a new
+figure, writes it when given a ``path`` (format from the suffix: png, pdf, svg; ``dpi`` for rasters) and
+returns the :class:`matplotlib.figure.Figure`, so that a panel can be composed into a figure of one's own::
 
-Figures are built on :class:`matplotlib.figure.Figure` with the Agg canvas: nothing is registered with pyplot, so
-no window opens, no global backend is switched, and every figure is released when the function returns (also on
-error).  matplotlib is imported inside the functions only, so importing this module stays cheap.
+    fig, (a, b) = plt.subplots(1, 2)
+    plot_volume_time(result, ax=a)
+    plot_shapes(result, ax=b)
+
+:func:`plot_result` picks the figures that fit a result's analysis and writes them, :func:`plot_archive` does
+the same for an archive on disk. Figures made here are built on :class:`matplotlib.figure.Figure` with the Agg
+canvas: nothing is registered with pyplot, so no window opens and no global backend is switched. Fonts are left
+to matplotlib's style (rcParams); matplotlib is imported inside the functions only.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ import numpy as np
 from dedae.plots.access import (array, events_of, fmt, interp_at, jump_values, label_t,
                                 jump_pairs, mirror, n_out, no_data, output_times, plot_series, scalar, segments, valid_index)
 from dedae.plots.common import (LABEL_CELL, LABEL_P, LABEL_PHI, LABEL_T, LABEL_V, LABEL_X, LABEL_XREF, LABEL_Z,
-                                new_figure, palette, release, save)
+                                SYM_PHI, finish, on_axes, palette, release, save)
 
 #: at most this many profiles in one shapes / stress figure (start and end always kept)
 MAX_PROFILES = 10
@@ -45,10 +50,11 @@ __all__ = [
 
 
 def _finish(ax, result, xlabel, ylabel) -> None:
-    """The common dressing of a single-panel figure of one result."""
+    """The common dressing of a single-panel figure of one result: labels in words, the scene's parameters as
+    the title (never a file name)."""
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
-    ax.set_title(_title(result), fontsize=9)
+    ax.set_title(_title(result), fontsize="small")
     ax.grid(alpha=0.3)
 
 
@@ -139,34 +145,38 @@ def _safe_name(name: str) -> str:
 # figures
 
 
-def plot_volume_time(result, path) -> str:
+def plot_volume_time(result, path=None, *, ax=None, dpi=None):
     """V against t (figs. 7a-b, 9a, 9d): jumps as dashed vertical segments, hoop-compression onset and the other
-    events marked."""
-    fig, axes = new_figure()
+    events marked. Returns the Figure (``ax``: draw there; ``path``: also write it)."""
+    fig, axes, owned = on_axes(ax)
     ax = axes[0, 0]
-    try:
-        t = output_times(result)
-        V = scalar(result, "V")
-        if len(t) == 0 or V is None or len(V) == 0:
-            no_data(ax)
-        else:
-            snaps = jump_pairs(result)
-            plot_series(ax, t, V, [(ib, ia) for _, ib, ia in snaps], color="C0", label=result.name)
-            for k, (ev, ib, ia) in enumerate(snaps):
-                tb, ta, Vb, Va = jump_values(result, ev, ib, ia, "t")
-                if Vb is None or Va is None:
-                    continue
-                te = float(ev.t)
-                ax.plot([te, te], [Vb, Va], ls="--", color="C0", lw=1.2,
-                        label="snap-through" if k == 0 else None)
-                ax.plot([te], [Vb], marker="o", ms=4, color="C0")
-                ax.plot([te], [Va], marker="o", ms=4, mfc="white", color="C0")
-            _mark_events(ax, result, t, V, xname="t")
-            ax.legend(loc="best", fontsize=8)
-        _finish(ax, result, LABEL_T, LABEL_V)
-        return save(fig, path)
-    finally:
-        release(fig)
+    t = output_times(result)
+    V = scalar(result, "V")
+    if len(t) == 0 or V is None or len(V) == 0:
+        no_data(ax)
+    else:
+        snaps = jump_pairs(result)
+        plot_series(ax, t, V, [(ib, ia) for _, ib, ia in snaps], color="C0", label=None)
+        for k, (ev, ib, ia) in enumerate(snaps):
+            tb, ta, Vb, Va = jump_values(result, ev, ib, ia, "t")
+            if Vb is None or Va is None:
+                continue
+            te = float(ev.t)
+            ax.plot([te, te], [Vb, Va], ls="--", color="C0", lw=1.2,
+                    label="snap-through (before ●, after ○)" if k == 0 else None)
+            ax.plot([te], [Vb], marker="o", ms=4, color="C0")
+            ax.plot([te], [Va], marker="o", ms=4, mfc="white", color="C0")
+        _mark_events(ax, result, t, V, xname="t")
+        _legend(ax)
+    _finish(ax, result, LABEL_T, LABEL_V)
+    return finish(fig, owned, path, dpi)
+
+
+def _legend(ax, **kw):
+    """A legend of what is drawn, none when nothing drawn carries a label."""
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(loc=kw.pop("loc", "best"), fontsize=kw.pop("fontsize", "small"), **kw)
 
 
 _EVENT_STYLE = {
@@ -186,7 +196,8 @@ def _mark_events(ax, result, xs, V, xname: str) -> None:
         if st is None:
             continue
         xe = float(ev.t) if xname == "t" else float(ev.phi)
-        ve = interp_at(output_times(result), V, float(ev.t))
+        at = float(ev.t) if getattr(result, "axis", "t") == "t" else float(ev.phi)  # on the stored axis
+        ve = interp_at(output_times(result), V, at)
         if ve is None or not math.isfinite(xe):
             continue
         lab = st["label"] if ev.kind not in seen else None
@@ -197,28 +208,49 @@ def _mark_events(ax, result, xs, V, xname: str) -> None:
             ax.axvline(xe, color=st["color"], lw=0.8, ls=":", zorder=1)
 
 
+#: the scene parameters a title states, from the run's config: (key, symbol, shown when)
+_TITLE_KEYS = (("voltage.phi", r"$\Phi$", lambda c: c.get("voltage.program") == "constant"),
+               ("voltage.rate", r"ramp rate $K$", lambda c: c.get("voltage.program") == "ramp"),
+               ("air.chamber_volume", r"$V_c/R^3$", lambda c: c.get("air.control") == "fixed"),
+               ("air.p0", r"$p_0R/\mu H$", lambda c: True),
+               ("material.k", r"$k$", lambda c: True))
+
+
 def _title(result) -> str:
-    info = result.info or {}
-    bits = [str(result.name)]
-    for key, sym in (("phi", r"$\Phi$"), ("Vc", r"$V_c$"), ("K", r"$K$"), ("k", r"$k$")):
-        v = info.get(key)
-        if isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool):
-            bits.append(f"{sym} = {fmt(v)}")
+    """The run in words and numbers (analysis, voltage, chamber, share k), not its file name; the status when
+    the run did not complete."""
+    cfg = getattr(result, "config", None)
+    bits = []
+    if cfg is not None:
+        program = cfg.get("voltage.program")
+        bits.append({"constant": "constant voltage", "ramp": "voltage ramp", "table": "voltage table"}.get(program, "")
+                    if result.analysis == "transient" else
+                    {"quasistatic": "quasi-static path", "curve": "equilibrium curve"}.get(result.analysis, ""))
+        for key, sym, shown in _TITLE_KEYS:
+            if shown(cfg):
+                bits.append(f"{sym} = {fmt(cfg.get(key))}")
+    else:  # a Result built without its config: what its info says
+        info = result.info or {}
+        for key, sym in (("phi", r"$\Phi$"), ("Vc", r"$V_c/R^3$"), ("K", r"$K$"), ("k", r"$k$")):
+            v = info.get(key)
+            if isinstance(v, (int, float, np.floating, np.integer)) and not isinstance(v, bool):
+                bits.append(f"{sym} = {fmt(v)}")
     status = getattr(result, "status", "")
     if status and status != "complete":
         bits.append(f"[{status}]")
-    return ",  ".join(bits)
+    return ",  ".join(b for b in bits if b)
 
 
-def plot_shapes(result, path, times=None) -> str:
+def plot_shapes(result, path=None, times=None, *, ax=None, dpi=None):
     """Meridian profiles z(x), mirrored to -x, at a few stored times (figs. 7c-d, 9b-c, 9e-f, 13, 16).
 
     Default: the start, the states just before (solid) and after (dashed, same colour) each snap-through, and the
-    end; without snaps a handful of states spread in volume.  ``times``: the stored states nearest these times.
+    end; without snaps a handful of states spread in volume.  ``times``: the stored states nearest these times
+    (phi values on a quasi-static path). Returns the Figure.
     """
-    fig, axes = new_figure(figsize=(6.4, 4.6))
+    fig, axes, owned = on_axes(ax, figsize=(6.4, 4.6))
     ax = axes[0, 0]
-    try:
+    if True:
         n = n_out(result)
         xs = (result.nodes or {}).get("x")
         zs = (result.nodes or {}).get("z")
@@ -241,11 +273,9 @@ def plot_shapes(result, path, times=None) -> str:
                 ax.plot(X, Z, ls=ls, color=cols[g], lw=1.5, label=label_t(result, i) + tag)
             ax.axhline(0.0, color="0.5", lw=0.8)
             ax.set_aspect("equal", adjustable="datalim")
-            ax.legend(loc="best", fontsize=7, ncol=2 if len(sel) > 5 else 1)
+            _legend(ax, fontsize="x-small", ncol=2 if len(sel) > 5 else 1)
         _finish(ax, result, LABEL_X, LABEL_Z)
-        return save(fig, path)
-    finally:
-        release(fig)
+    return finish(fig, owned, path, dpi)
 
 
 def _cap(sel):
@@ -255,158 +285,217 @@ def _cap(sel):
     return keep
 
 
-def plot_pole_and_xi(result, path) -> str:
-    """Stretch at the pole (spring, solid) and the dashpot stretches xi1, xi2 of the pole cell (dashed) over time
-    (fig. 10).  Without branches only the pole stretch is drawn."""
-    fig, axes = new_figure()
+#: where the second pair of dashpot curves is read: xi1 and xi2 are equal at the pole by symmetry
+XI_AWAY_X = 0.5
+
+
+def plot_pole_and_xi(result, path=None, *, ax=None, dpi=None):
+    """Stretch at the pole (spring, solid) and the dashpot stretches over time (fig. 10): at the pole, where
+    xi1 = xi2 by symmetry (one curve, two only where they differ), and xi1, xi2 at X = 0.5, where they differ.
+    Without branches only the pole stretch is drawn. Returns the Figure."""
+    fig, axes, owned = on_axes(ax)
     ax = axes[0, 0]
-    try:
-        t = output_times(result)
-        lam = scalar(result, "pole_stretch")
-        if lam is None and "l1" in (result.cells or {}):
-            lam = np.atleast_2d(np.asarray(result.cells["l1"], dtype=float))[:, 0]
-        if len(t) == 0 or lam is None or len(lam) == 0:
-            no_data(ax)
+    t = output_times(result)
+    lam = scalar(result, "pole_stretch")
+    if lam is None and "l1" in (result.cells or {}):
+        lam = np.atleast_2d(np.asarray(result.cells["l1"], dtype=float))[:, 0]
+    if len(t) == 0 or lam is None or len(lam) == 0:
+        no_data(ax)
+    else:
+        breaks = [(ib, ia) for _, ib, ia in jump_pairs(result)]
+        plot_series(ax, t, lam, breaks, color="C0", label=r"stretch $\lambda$ at the pole")
+        xi1, xi2 = _dashpots(result, len(t))
+        if xi1 is not None:
+            Xm = np.asarray(result.X_mid, dtype=float)
+            away = int(np.argmin(np.abs(Xm - XI_AWAY_X)))
+            nb = xi1.shape[1]
+            cols = palette(nb + 1)[1:] if nb > 1 else ["C1"]
+            for b in range(nb):
+                tag = f", branch {b + 1}" if nb > 1 else ""
+                pole1, pole2 = xi1[:, b, 0], xi2[:, b, 0]
+                if np.allclose(pole1, pole2, rtol=1e-6, atol=1e-9):
+                    _line(ax, t, pole1, breaks, "--", cols[b], r"$\xi_1 = \xi_2$ at the pole" + tag)
+                else:
+                    _line(ax, t, pole1, breaks, "--", cols[b], r"$\xi_1$ at the pole" + tag)
+                    _line(ax, t, pole2, breaks, ":", cols[b], r"$\xi_2$ at the pole" + tag)
+                where = f" at $X$ = {fmt(Xm[away])}" + tag
+                _line(ax, t, xi1[:, b, away], breaks, "-.", "C2" if nb == 1 else cols[b], r"$\xi_1$" + where)
+                _line(ax, t, xi2[:, b, away], breaks, (0, (1, 1)), "C3" if nb == 1 else cols[b], r"$\xi_2$" + where)
         else:
-            breaks = [(ib, ia) for _, ib, ia in jump_pairs(result)]
-            plot_series(ax, t, lam, breaks, color="C0", label=r"$\lambda$ (pole)")
-            br = result.branches or {}
-            styles = {"xi1": ("--", r"$\xi_1$"), "xi2": (":", r"$\xi_2$")}
-            nb = 0
-            for name in ("xi1", "xi2"):
-                a = br.get(name)
-                if a is None:
-                    continue
-                a = np.asarray(a, dtype=float)
-                if a.ndim == 2:
-                    a = a[:, None, :]
-                if a.ndim != 3 or a.shape[0] != len(t) or a.shape[2] == 0:
-                    continue
-                nb = max(nb, a.shape[1])
-                cols = (palette(a.shape[1] + 1)[1:] if a.shape[1] > 1
-                        else ["C1" if name == "xi1" else "C2"])
-                for b in range(a.shape[1]):
-                    ls, sym = styles[name]
-                    lab = sym + (f" (branch {b + 1})" if a.shape[1] > 1 else "") + " (pole)"
-                    for seg in segments(len(t), breaks):
-                        ax.plot(t[seg], a[seg, b, 0], ls=ls, color=cols[b], lw=1.5,
-                                marker="o" if len(seg) == 1 else None, label=lab)
-                        lab = None
-            for k, (ev, ib, ia) in enumerate(jump_pairs(result)):
-                ax.axvline(float(ev.t), color="0.4", ls="--", lw=0.8,
-                           label="snap-through" if k == 0 else None)
-            if not nb:
-                ax.text(0.02, 0.97, "hyperelastic: no dashpot", transform=ax.transAxes, va="top", fontsize=8,
-                        color="0.4")
-            ax.legend(loc="best", fontsize=8)
-        _finish(ax, result, LABEL_T, r"stretch at the pole: $\lambda$, $\xi$")
-        return save(fig, path)
-    finally:
-        release(fig)
+            ax.text(0.02, 0.97, "hyperelastic: no dashpot", transform=ax.transAxes, va="top", fontsize="small",
+                    color="0.4")
+        for k, (ev, ib, ia) in enumerate(jump_pairs(result)):
+            ax.axvline(float(ev.t), color="0.4", ls="--", lw=0.8, label="snap-through" if k == 0 else None)
+        _legend(ax)
+    _finish(ax, result, LABEL_T, r"stretch $\lambda$, dashpot stretch $\xi$")
+    return finish(fig, owned, path, dpi)
 
 
-def plot_stress_profiles(result, path, indices=None) -> str:
+def _dashpots(result, n: int):
+    """(xi1, xi2) as (n, branches, cells) arrays, or (None, None) without dashpots."""
+    br = result.branches or {}
+    out = []
+    for name in ("xi1", "xi2"):
+        a = br.get(name)
+        if a is None:
+            return None, None
+        a = np.asarray(a, dtype=float)
+        if a.ndim == 2:
+            a = a[:, None, :]
+        if a.ndim != 3 or a.shape[0] != n or a.shape[2] == 0:
+            return None, None
+        out.append(a)
+    return out[0], out[1]
+
+
+def _line(ax, t, y, breaks, ls, color, label):
+    """One curve over the stored states, broken at the jumps, labelled once."""
+    for seg in segments(len(t), breaks):
+        ax.plot(t[seg], y[seg], ls=ls, color=color, lw=1.5, marker="o" if len(seg) == 1 else None, label=label)
+        label = None
+
+
+def plot_stress_profiles(result, path=None, indices=None, *, ax=None, dpi=None):
     """l1, l2, sigma1, sigma2 against X in 2x2 panels (figs. 11, 14, 17) at selected stored indices.
 
     Default: the states just before (solid) and after (dashed) each snap-through, else a few states spread in
-    volume.  A zero line on the stress panels shows where the hoop stress turns compressive.
+    volume, and the state at the hoop-compression instant (dotted, black: where sigma2 first reaches zero).
+    A zero line on the stress panels shows where the hoop stress turns compressive. ``ax``: four axes (2 x 2).
+    Returns the Figure.
     """
-    fig, axes = new_figure(2, 2, figsize=(8.0, 6.2), sharex=True)
-    try:
-        n = n_out(result)
-        cells = result.cells or {}
-        Xm = np.asarray(result.X_mid, dtype=float) if len(np.asarray(result.X)) > 1 else np.zeros(0)
-        if indices is None:
-            snaps = [(ev, ib, ia) for ev, ib, ia in jump_pairs(result) if ib is not None or ia is not None]
-            if snaps:
-                sel = [s for s in _default_selection(result) if isinstance(s[2], tuple)]
-            else:
-                sel = _default_selection(result)
+    fig, axes, owned = on_axes(ax, 2, 2, figsize=(8.0, 6.2), sharex=True)
+    n = n_out(result)
+    cells = result.cells or {}
+    Xm = np.asarray(result.X_mid, dtype=float) if len(np.asarray(result.X)) > 1 else np.zeros(0)
+    if indices is None:
+        snaps = [(ev, ib, ia) for ev, ib, ia in jump_pairs(result) if ib is not None or ia is not None]
+        if snaps:
+            sel = [s for s in _default_selection(result) if isinstance(s[2], tuple)]
         else:
-            sel = _selection_from(result, list(np.atleast_1d(indices)))
+            sel = _default_selection(result)
         sel = _cap(sel)
-        cols = _group_colors(sel)
-        for ax, name in zip(axes.ravel(), ("l1", "l2", "sigma1", "sigma2")):
-            a = cells.get(name)
-            if n == 0 or a is None or len(Xm) == 0 or not sel:
-                no_data(ax)
-            else:
-                a = np.atleast_2d(np.asarray(a, dtype=float))
-                for i, ls, g in sel:
-                    if i >= a.shape[0]:
-                        continue
-                    y = a[i]
-                    x = Xm[: len(y)]
-                    tag = _tag(ls, g)
-                    ax.plot(x, y[: len(x)], ls=ls, color=cols[g], lw=1.4, label=label_t(result, i) + tag)
-                if name.startswith("sigma"):
-                    ax.axhline(0.0, color="0.5", lw=0.8)
-            ax.set_ylabel(LABEL_CELL[name])
-            ax.grid(alpha=0.3)
-        for ax in axes[1]:
-            ax.set_xlabel(LABEL_XREF)
-        if sel and n:
-            axes[0, 0].legend(loc="best", fontsize=7)
-        fig.suptitle(_title(result), fontsize=9)
-        return save(fig, path)
-    finally:
-        release(fig)
+        hoop = hoop_index(result)
+        if hoop is not None:
+            sel = [x for x in sel if x[0] != hoop] + [(hoop, ":", "hoop")]
+    else:
+        sel = _cap(_selection_from(result, list(np.atleast_1d(indices))))
+    cols = _group_colors(sel)
+    cols["hoop"] = "k"
+    for ax, name in zip(axes.ravel(), ("l1", "l2", "sigma1", "sigma2")):
+        a = cells.get(name)
+        if n == 0 or a is None or len(Xm) == 0 or not sel:
+            no_data(ax)
+        else:
+            a = np.atleast_2d(np.asarray(a, dtype=float))
+            for i, ls, g in sel:
+                if i >= a.shape[0]:
+                    continue
+                y = a[i]
+                x = Xm[: len(y)]
+                lab = (label_t(result, i) + " (hoop compression)") if g == "hoop" else label_t(result, i) + _tag(ls, g)
+                ax.plot(x, y[: len(x)], ls=ls, color=cols[g], lw=1.4, label=lab)
+            if name.startswith("sigma"):
+                ax.axhline(0.0, color="0.5", lw=0.8)
+        ax.set_ylabel(LABEL_CELL[name])
+        ax.grid(alpha=0.3)
+    for ax in axes[1]:
+        ax.set_xlabel(LABEL_XREF)
+    if sel and n:
+        _legend(axes[0, 0], fontsize="x-small")
+    if owned:
+        fig.suptitle(_title(result), fontsize="small")
+    return finish(fig, owned, path, dpi)
 
 
-def plot_volume_voltage(results, path, labels=None) -> str:
-    """V against phi for voltage ramps or quasi-static paths (figs. 12, 15), one curve per result, jumps dashed."""
+def hoop_index(result) -> int | None:
+    """The stored state at the first hoop-compression instant (event instants are stored), or None."""
+    evs = events_of(result, "hoop_compression")
+    t = output_times(result)
+    if not evs or len(t) == 0:
+        return None
+    ev = evs[0]
+    if result.axis == "phi" or not math.isfinite(float(ev.t)):  # a quasi-static path: its phi
+        phi = scalar(result, "phi")
+        return int(np.argmin(np.abs(phi - float(ev.phi)))) if phi is not None and len(phi) else None
+    return int(np.argmin(np.abs(t - float(ev.t))))
+
+
+def plot_volume_voltage(results, path=None, labels=None, *, ax=None, dpi=None):
+    """V against phi for voltage ramps or quasi-static paths (figs. 12, 15), one curve per result, jumps dashed,
+    each result's critical voltage (``Result.critical``: the first snap-through or the steepest growth) marked
+    by a star and a dotted vertical line. ``labels``: one per result (default: the run's ramp rate or
+    analysis in words). Returns the Figure."""
     if not isinstance(results, (list, tuple)):
         results = [results]
     if labels is None:
-        labels = [getattr(r, "name", f"run {k + 1}") for k, r in enumerate(results)]
-    labels = list(labels) + [getattr(r, "name", "") for r in results[len(labels):]]
-    fig, axes = new_figure()
+        labels = [_run_label(r) for r in results]
+    labels = list(labels) + [_run_label(r) for r in results[len(labels):]]
+    fig, axes, owned = on_axes(ax)
     ax = axes[0, 0]
-    try:
-        cols = palette(len(results))
-        drawn = 0
-        for k, (res, lab) in enumerate(zip(results, labels)):
-            V = scalar(res, "V")
-            phi = scalar(res, "phi")
-            if V is None or phi is None or len(V) == 0 or len(phi) != len(V):
+    cols = palette(len(results))
+    drawn = 0
+    for k, (res, lab) in enumerate(zip(results, labels)):
+        V = scalar(res, "V")
+        phi = scalar(res, "phi")
+        if V is None or phi is None or len(V) == 0 or len(phi) != len(V):
+            continue
+        snaps = jump_pairs(res)
+        plot_series(ax, phi, V, [(ib, ia) for _, ib, ia in snaps], color=cols[k], label=lab)
+        for ev, ib, ia in snaps:
+            pb, pa, Vb, Va = jump_values(res, ev, ib, ia, "phi")
+            if Vb is None or Va is None:
                 continue
-            snaps = jump_pairs(res)
-            plot_series(ax, phi, V, [(ib, ia) for _, ib, ia in snaps], color=cols[k], label=lab)
-            for ev, ib, ia in snaps:
-                pb, pa, Vb, Va = jump_values(res, ev, ib, ia, "phi")
-                if Vb is None or Va is None:
-                    continue
-                ax.plot([pb, pa], [Vb, Va], ls="--", color=cols[k], lw=1.2)
-                ax.plot([pb], [Vb], marker="o", ms=4, color=cols[k])
-                ax.plot([pa], [Va], marker="o", ms=4, mfc="white", color=cols[k])
-            _mark_events(ax, res, phi, V, xname="phi")
-            drawn += 1
-        if not drawn:
-            no_data(ax)
-        else:
-            ax.legend(loc="best", fontsize=8)
-        ax.set_xlabel(LABEL_PHI)
-        ax.set_ylabel(LABEL_V)
-        ax.grid(alpha=0.3)
-        return save(fig, path)
-    finally:
-        release(fig)
+            ax.plot([pb, pa], [Vb, Va], ls="--", color=cols[k], lw=1.2)
+            ax.plot([pb], [Vb], marker="o", ms=4, color=cols[k])
+            ax.plot([pa], [Va], marker="o", ms=4, mfc="white", color=cols[k])
+        _mark_critical(ax, res, cols[k])
+        _mark_events(ax, res, phi, V, xname="phi")
+        drawn += 1
+    if not drawn:
+        no_data(ax)
+    else:
+        _legend(ax)
+    ax.set_xlabel(LABEL_PHI)
+    ax.set_ylabel(LABEL_V)
+    ax.grid(alpha=0.3)
+    if len(results) == 1 and drawn:
+        ax.set_title(_title(results[0]), fontsize="small")
+    return finish(fig, owned, path, dpi)
 
 
-def plot_pv_curves(curves, path, gas_lines=(), xlim=None, ylim=None) -> str:
+def _run_label(result) -> str:
+    """A legend entry for one run in words: its ramp rate, or what kind of path it is."""
+    cfg = getattr(result, "config", None)
+    if result.analysis == "quasistatic":
+        return "quasi-static"
+    if cfg is not None and cfg.get("voltage.program") == "ramp":
+        return f"ramp rate $K$ = {fmt(cfg.get('voltage.rate'))}"
+    return "run"
+
+
+def _mark_critical(ax, result, color) -> None:
+    """The critical voltage of a ramp or path: a star at (phi_c, V_c), a dotted line, its value in the legend."""
+    crit = result.critical or {}
+    phi_c, V_c = crit.get("phi"), crit.get("V")
+    if phi_c is None or V_c is None or not (math.isfinite(float(phi_c)) and math.isfinite(float(V_c))):
+        return
+    how = "snap-through" if crit.get("kind") == "snap_through" else "steepest growth"
+    ax.axvline(float(phi_c), color=color, ls=":", lw=0.9)
+    ax.plot([float(phi_c)], [float(V_c)], marker="*", ms=12, color=color, mec="k", mew=0.6, ls="none", zorder=6,
+            label=rf"critical voltage {SYM_PHI}$_c$ = {float(phi_c):.4f} ({how})")
+
+
+def plot_pv_curves(curves, path=None, gas_lines=(), xlim=None, ylim=None, *, ax=None, dpi=None):
     """p against V (figs. 4, 6, 8): stable parts solid, unstable dashed (Curve.stable), slack points omitted;
     gas-law lines p = C/(V+Vc) - p_atm dotted.
 
     ``curves``: list of (Curve or Curve-like dict, label); a bare Curve/dict (with optional 'label') also works.
     ``gas_lines``: dicts with Vc, C, p_atm (and an optional label).  ``xlim``, ``ylim``: fixed axis ranges
-    (default: the curves' data range).
+    (default: the curves' data range). Returns the Figure.
     """
-    fig, axes = new_figure(figsize=(6.4, 4.8))
-    try:
-        draw_pv_curves(axes[0, 0], curves, gas_lines, xlim=xlim, ylim=ylim)
-        return save(fig, path)
-    finally:
-        release(fig)
+    fig, axes, owned = on_axes(ax, figsize=(6.4, 4.8))
+    draw_pv_curves(axes[0, 0], curves, gas_lines, xlim=xlim, ylim=ylim)
+    return finish(fig, owned, path, dpi)
 
 
 def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) -> int:
@@ -420,6 +509,7 @@ def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) 
             items.append((c, lab))
     cols = list(colors) if colors is not None else palette(len(items))
     drawn = 0
+    styles = set()  # the line styles drawn: the legend explains only those
     for k, (c, lab) in enumerate(items):
         V = array(c, "V")
         p = array(c, "p")
@@ -449,6 +539,7 @@ def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) 
             if jj - i == 1:
                 kw.update(marker="o", ms=3, ls="none")
             ax.plot(V[seg], p[seg], label=(lab if first else None), **kw)
+            styles.add(kw["ls"])
             first = False
         if not first:
             drawn += 1
@@ -463,10 +554,10 @@ def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) 
         _draw_gas_lines(ax, gas_lines, xl, yl)
         ax.set_xlim(xl)
         ax.set_ylim(yl)
-        # style key: solid stable, dashed unstable
-        ax.plot([], [], color="0.3", ls="-", label="stable")
-        ax.plot([], [], color="0.3", ls="--", label="unstable")
-        ax.legend(loc="best", fontsize=7)
+        if "--" in styles:  # style key, only when both kinds are drawn: solid stable, dashed unstable
+            ax.plot([], [], color="0.3", ls="-", label="stable")
+            ax.plot([], [], color="0.3", ls="--", label="unstable")
+        _legend(ax, fontsize="x-small")
     ax.set_xlabel(LABEL_V)
     ax.set_ylabel(LABEL_P)
     ax.grid(alpha=0.3)
@@ -496,24 +587,27 @@ def _draw_gas_lines(ax, gas_lines, xlim, ylim) -> None:
             continue
         Vg = np.linspace(lo, xlim[1], 400)
         pg = C / (Vg + Vc) - patm
-        lab = g.get("label") or rf"gas, $V_c/R^3$ = {fmt(Vc)}"
+        lab = g.get("label") or rf"gas law, chamber $V_c/R^3$ = {fmt(Vc)}"
         ax.plot(Vg, pg, ls=(":", "-.", (0, (1, 3)), (0, (5, 2, 1, 2)))[k % 4], color="k", lw=1.2, label=lab)
         # tag the line at its right end if that is inside the frame
         if ylim[0] <= pg[-1] <= ylim[1]:
-            ax.annotate(str(k + 1), (Vg[-1], pg[-1]), textcoords="offset points", xytext=(-8, 4), fontsize=8)
+            ax.annotate(str(k + 1), (Vg[-1], pg[-1]), textcoords="offset points", xytext=(-8, 4), fontsize="small")
 
 
-def plot_equilibrium_shapes(shapes, path, same_scale=True) -> str:
+def plot_equilibrium_shapes(shapes, path=None, same_scale=True, *, ax=None, dpi=None):
     """The coexisting equilibria at one p and phi (fig. 5): one small panel per shape, mirrored; all at the same
     scale, or (``same_scale=False``) each panel fitted to its own shape.
 
-    ``shapes``: dicts with x, z (node positions), label and convex (bool)."""
+    ``shapes``: dicts with x, z (node positions), label and convex (bool). ``ax``: one axes per shape
+    (in rows of at most four). Returns the Figure."""
     shapes = list(shapes or ())
     n = len(shapes)
     ncols = min(max(n, 1), 4)
     nrows = max(1, math.ceil(n / ncols))
-    fig, axes = new_figure(nrows, ncols, figsize=(2.4 * ncols + 0.4, 2.5 * nrows + 0.3))
-    try:
+    if ax is not None and np.asarray(ax, dtype=object).size == max(n, 1):
+        nrows, ncols = 1, max(n, 1)
+    fig, axes, owned = on_axes(ax, nrows, ncols, figsize=(2.4 * ncols + 0.4, 2.5 * nrows + 0.3))
+    if True:
         if n == 0:
             no_data(axes[0, 0], "no equilibria")
         xmax, zmax = 1.0, 0.1
@@ -553,15 +647,13 @@ def plot_equilibrium_shapes(shapes, path, same_scale=True) -> str:
             extra = ""
             if "V" in s:
                 extra = rf", $V$={fmt(s['V'])}"
-            ax.set_title(lab + kind + extra, fontsize=8)
-            ax.tick_params(labelsize=7)
+            ax.set_title(lab + kind + extra, fontsize="small")
+            ax.tick_params(labelsize="x-small")
             if k % ncols == 0:
-                ax.set_ylabel(LABEL_Z, fontsize=8)
+                ax.set_ylabel(LABEL_Z, fontsize="small")
             if k >= n - ncols:
-                ax.set_xlabel(LABEL_X, fontsize=8)
-        return save(fig, path)
-    finally:
-        release(fig)
+                ax.set_xlabel(LABEL_X, fontsize="small")
+    return finish(fig, owned, path, dpi)
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -585,11 +677,12 @@ def _curve_label(result) -> str:
     phi = array(c, "phi") if c is not None else None
     if phi is not None and len(phi) and np.allclose(phi, phi.flat[0]):
         return rf"$\Phi$ = {fmt(phi.flat[0])}"
-    return str(result.name)
+    return "equilibrium curve"
 
 
-def plot_result(result, outdir) -> list[str]:
-    """The figures that fit ``result.analysis``, written into ``outdir`` as ``<name>_<kind>.png``.
+def plot_result(result, outdir, file_format: str = "png", dpi: int | None = None) -> list[str]:
+    """The figures that fit ``result.analysis``, written into ``outdir`` as ``<name>_<kind>.<file_format>`` (png,
+    pdf or svg; ``dpi`` for png); returns their paths.
 
     transient: volume_time, shapes, pole_and_xi (with branches), stress_profiles, plus volume_voltage for a ramp
     or table program; quasistatic: volume_voltage, shapes; curve: pv_curves (plus equilibrium_shapes when
@@ -600,22 +693,27 @@ def plot_result(result, outdir) -> list[str]:
     info = result.info or {}
 
     def out(kind: str) -> Path:
-        return outdir / f"{stem}_{kind}.png"
+        return outdir / f"{stem}_{kind}.{file_format}"
+
+    def keep(fig, kind: str) -> str:
+        path = save(fig, out(kind), dpi=dpi, layout=False)
+        release(fig)
+        return path
 
     written: list[str] = []
     analysis = result.analysis
     if analysis == "transient":
-        written.append(plot_volume_time(result, out("volume_time")))
-        written.append(plot_shapes(result, out("shapes")))
+        written.append(keep(plot_volume_time(result), "volume_time"))
+        written.append(keep(plot_shapes(result), "shapes"))
         if _has_branches(result):
-            written.append(plot_pole_and_xi(result, out("pole_and_xi")))
-        written.append(plot_stress_profiles(result, out("stress_profiles")))
+            written.append(keep(plot_pole_and_xi(result), "pole_and_xi"))
+        written.append(keep(plot_stress_profiles(result), "stress_profiles"))
         phi = scalar(result, "phi")
         if info.get("program") in ("ramp", "table") and phi is not None and len(phi) > 1 and np.ptp(phi) > 0:
-            written.append(plot_volume_voltage([result], out("volume_voltage"), [result.name]))
+            written.append(keep(plot_volume_voltage([result]), "volume_voltage"))
     elif analysis == "quasistatic":
-        written.append(plot_volume_voltage([result], out("volume_voltage"), [result.name]))
-        written.append(plot_shapes(result, out("shapes")))
+        written.append(keep(plot_volume_voltage([result]), "volume_voltage"))
+        written.append(keep(plot_shapes(result), "shapes"))
     elif analysis == "curve":
         curves = []
         if result.curve is not None:
@@ -626,23 +724,23 @@ def plot_result(result, outdir) -> list[str]:
         if not curves:
             V, p = scalar(result, "V"), scalar(result, "p")
             if V is not None and p is not None:
-                curves.append(({"V": V, "p": p}, str(result.name)))
-        written.append(plot_pv_curves(curves, out("pv_curves"), gas_lines=info.get("gas_lines") or ()))
+                curves.append(({"V": V, "p": p}, "equilibrium curve"))
+        written.append(keep(plot_pv_curves(curves, gas_lines=info.get("gas_lines") or ()), "pv_curves"))
         if info.get("shapes"):
-            written.append(plot_equilibrium_shapes(info["shapes"], out("equilibrium_shapes")))
+            written.append(keep(plot_equilibrium_shapes(info["shapes"]), "equilibrium_shapes"))
     else:
         # unknown analysis: the generic picture of whatever time series it holds
-        written.append(plot_volume_time(result, out("volume_time")))
+        written.append(keep(plot_volume_time(result), "volume_time"))
     return written
 
 
-def plot_archive(path, outdir=None) -> list[str]:
-    """Load an archive (``dedae.archive.load``) and write the figures that fit it; default outdir is
-    ``<archive folder>/<stem>_plots``."""
+def plot_archive(path, outdir=None, file_format: str = "png", dpi: int | None = None) -> list[str]:
+    """Load an archive (``dedae.io.archive.load``) and write the figures that fit it (:func:`plot_result`);
+    default outdir is ``<archive folder>/<stem>_plots``."""
     from dedae.io.archive import load
 
     path = Path(path)
     result = load(str(path))
     if outdir is None:
         outdir = path.parent / f"{path.stem}_plots"
-    return plot_result(result, outdir)
+    return plot_result(result, outdir, file_format=file_format, dpi=dpi)

@@ -316,7 +316,7 @@ def test_plot_calls_plot_archive(monkeypatch, tmp_path, capsys):
     calls = []
     from dedae.plots import results
 
-    def plot_archive(path, outdir):
+    def plot_archive(path, outdir, file_format="png", dpi=None):
         calls.append((path, outdir))
         return [os.path.join(outdir, "V_t.png")]
 

@@ -34,6 +34,14 @@ def _check_png(path, min_bytes=5000):
     assert _plt().get_fignums() == []
 
 
+def _check_figure(fig, path, min_bytes=5000):
+    """A plot function returns its Figure and, given a path, wrote it there."""
+    from matplotlib.figure import Figure
+
+    assert isinstance(fig, Figure)
+    _check_png(path, min_bytes)
+
+
 def _cap(h, X):
     """Spherical cap of height h over the unit clamp circle, nodes at reference radii X (pole X=0, clamp X=1)."""
     a = (1.0 + h * h) / (2.0 * h)
@@ -120,7 +128,7 @@ def _no_open_figures():
 
 
 def test_volume_time_with_jump_and_hoop(tmp_path):
-    _check_png(plots.plot_volume_time(_synthetic(), tmp_path / "vt.png"))
+    _check_figure(plots.plot_volume_time(_synthetic(), tmp_path / "vt.png"), tmp_path / "vt.png")
 
 
 def test_jump_indices_inferred_without_stored_indices(tmp_path):
@@ -129,38 +137,38 @@ def test_jump_indices_inferred_without_stored_indices(tmp_path):
     d = {k: v for k, v in ev.data.items() if not k.startswith("index_")}
     r2 = Result(**{**r.__dict__, "events": (Event(ev.kind, ev.t, ev.phi, d),) + r.events[1:]})
     assert access.jump_indices(r2, r2.events[0]) == access.jump_indices(r, ev)
-    _check_png(plots.plot_volume_time(r2, tmp_path / "vt2.png"))
+    _check_figure(plots.plot_volume_time(r2, tmp_path / "vt2.png"), tmp_path / "vt2.png")
 
 
 def test_shapes_default_and_given_times(tmp_path):
     r = _synthetic()
-    _check_png(plots.plot_shapes(r, tmp_path / "shapes.png"))
-    _check_png(plots.plot_shapes(r, tmp_path / "shapes_t.png", times=[0.0, 3.0, 6.0]))
+    _check_figure(plots.plot_shapes(r, tmp_path / "shapes.png"), tmp_path / "shapes.png")
+    _check_figure(plots.plot_shapes(r, tmp_path / "shapes_t.png", times=[0.0, 3.0, 6.0]), tmp_path / "shapes_t.png")
 
 
 def test_pole_and_xi(tmp_path):
-    _check_png(plots.plot_pole_and_xi(_synthetic(), tmp_path / "pole.png"))
-    _check_png(plots.plot_pole_and_xi(_synthetic(branches=False), tmp_path / "pole_nb.png"))
+    _check_figure(plots.plot_pole_and_xi(_synthetic(), tmp_path / "pole.png"), tmp_path / "pole.png")
+    _check_figure(plots.plot_pole_and_xi(_synthetic(branches=False), tmp_path / "pole_nb.png"), tmp_path / "pole_nb.png")
 
 
 def test_stress_profiles(tmp_path):
     r = _synthetic()
-    _check_png(plots.plot_stress_profiles(r, tmp_path / "st.png"))
-    _check_png(plots.plot_stress_profiles(r, tmp_path / "st_i.png", indices=[0, 5, -1]))
-    _check_png(plots.plot_stress_profiles(_synthetic(jump=False), tmp_path / "st_nj.png"))
+    _check_figure(plots.plot_stress_profiles(r, tmp_path / "st.png"), tmp_path / "st.png")
+    _check_figure(plots.plot_stress_profiles(r, tmp_path / "st_i.png", indices=[0, 5, -1]), tmp_path / "st_i.png")
+    _check_figure(plots.plot_stress_profiles(_synthetic(jump=False), tmp_path / "st_nj.png"), tmp_path / "st_nj.png")
 
 
 def test_volume_voltage(tmp_path):
     rs = [_synthetic("fast", program="ramp"), _synthetic("slow", program="ramp", jump=False)]
-    _check_png(plots.plot_volume_voltage(rs, tmp_path / "vphi.png", labels=["K = 1", "K = 0.5"]))
+    _check_figure(plots.plot_volume_voltage(rs, tmp_path / "vphi.png", labels=["K = 1", "K = 0.5"]), tmp_path / "vphi.png")
 
 
 def test_pv_curves_with_gas_lines(tmp_path):
     curves = [(_curve(0.0), r"$\Phi$ = 0"), (_curve(0.12), r"$\Phi$ = 0.12")]
     extra = {"V": _curve(0.14).V, "p": _curve(0.14).p, "stable": _curve(0.14).stable, "label": "dict curve"}
     gas = [{"Vc": 525.0, "C": 1.9 * 600, "p_atm": 0.0}, {"Vc": 275.0, "C": 2.9 * 300, "p_atm": 1.0}]
-    _check_png(plots.plot_pv_curves(curves + [(extra, extra["label"])], tmp_path / "pv.png", gas_lines=gas))
-    _check_png(plots.plot_pv_curves([], tmp_path / "pv_empty.png"), min_bytes=1000)
+    _check_figure(plots.plot_pv_curves(curves + [(extra, extra["label"])], tmp_path / "pv.png", gas_lines=gas), tmp_path / "pv.png")
+    _check_figure(plots.plot_pv_curves([], tmp_path / "pv_empty.png"), tmp_path / "pv_empty.png", min_bytes=1000)
 
 
 def test_equilibrium_shapes(tmp_path):
@@ -171,7 +179,7 @@ def test_equilibrium_shapes(tmp_path):
         if k in (1, 3, 4):  # a bulge at the centre
             z = z + 0.3 * np.exp(-(x / 0.3) ** 2)
         shapes.append({"x": x, "z": z, "label": "ABCDEFG"[k], "convex": k not in (1, 3, 4)})
-    _check_png(plots.plot_equilibrium_shapes(shapes, tmp_path / "eq.png"))
+    _check_figure(plots.plot_equilibrium_shapes(shapes, tmp_path / "eq.png"), tmp_path / "eq.png")
 
 
 def test_plot_result_transient(tmp_path):
@@ -225,7 +233,7 @@ def test_robust_edge_cases(tmp_path, case):
     assert len(out) >= 3
     for p in out:
         _check_png(p, min_bytes=3000)
-    _check_png(plots.plot_volume_voltage([r], tmp_path / case / "vphi.png", labels=["x"]), min_bytes=3000)
+    _check_figure(plots.plot_volume_voltage([r], tmp_path / case / "vphi.png", labels=["x"]), tmp_path / case / "vphi.png", min_bytes=3000)
 
 
 def test_empty_result(tmp_path):
