@@ -44,6 +44,8 @@ def run(config, overrides=(), archive=None, **kw):
         cfg = load_config(cfg, overrides)
     if archive is None:
         return job.run_config(cfg, **kw)
+    if kw:  # the archive's own observer writes the checkpoints
+        raise TypeError(f"dedae.run: {', '.join(kw)} cannot be combined with archive=")
     import os
 
     folder = os.path.dirname(os.path.abspath(os.fspath(archive)))

@@ -210,7 +210,8 @@ def _mark_events(ax, result, xs, V, xname: str) -> None:
 
 #: the scene parameters a title states, from the run's config: (key, symbol, shown when)
 _TITLE_KEYS = (("voltage.phi", r"$\Phi$", lambda c: c.get("voltage.program") == "constant"),
-               ("voltage.rate", r"ramp rate $K$", lambda c: c.get("voltage.program") == "ramp"),
+               ("voltage.rate", r"ramp rate $K$",  # a rate means something only in time
+                lambda c: c.get("voltage.program") == "ramp" and c.get("analysis") == "transient"),
                ("air.chamber_volume", r"$V_c/R^3$", lambda c: c.get("air.control") == "fixed"),
                ("air.p0", r"$p_0R/\mu H$", lambda c: True),
                ("material.k", r"$k$", lambda c: True))
