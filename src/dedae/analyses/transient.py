@@ -232,20 +232,25 @@ class TransientRun:
 
     # ------------------------------------------------------------------------------------------- handlers
     def on_state_events(self, fired, cells) -> Result | None:
-        """Record the stress, field and lock events that fired (in the table's handling order); the Result
-        when one of them ends the run."""
+        """Record the stress, field and lock events that fired (in the table's handling order) and store the
+        state at their instant (the hoop-compression profile, sigma2 = 0 at X, is then in the archive); the
+        Result when one of them ends the run."""
         s, rec = self.state, self.rec
         phi = self.voltage(s.t)
+        recorded = False
         for index in ev.HANDLING_ORDER:
             crossing = fired[index]
             if crossing == 0:
                 continue
+            recorded = True
             spec = self.events[index]
             rec.events.append(Event(spec.kind(crossing), s.t, phi, {"X": spec.locate(cells.kin, cells.resp,
                                                                                       self.scene.grid.X_mid)}))
             if spec.ends_run(crossing):
                 self.store()
                 return self.end(spec.stop_status)
+        if recorded and not (rec.t and rec.t[-1] == s.t):  # once per instant, not twice with an output
+            self.store()
         return None
 
     def on_failure(self, step: Step) -> Result:

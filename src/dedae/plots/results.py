@@ -314,7 +314,8 @@ def plot_pole_and_xi(result, path=None, *, ax=None, dpi=None):
             for b in range(nb):
                 tag = f", branch {b + 1}" if nb > 1 else ""
                 pole1, pole2 = xi1[:, b, 0], xi2[:, b, 0]
-                if np.allclose(pole1, pole2, rtol=1e-6, atol=1e-9):
+                # the pole cell's midpoint is off the pole: equal to within the line width, one curve
+                if np.allclose(pole1, pole2, rtol=1e-2, atol=1e-9):
                     _line(ax, t, pole1, breaks, "--", cols[b], r"$\xi_1 = \xi_2$ at the pole" + tag)
                 else:
                     _line(ax, t, pole1, breaks, "--", cols[b], r"$\xi_1$ at the pole" + tag)

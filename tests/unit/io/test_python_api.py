@@ -40,6 +40,21 @@ def test_run_by_scene_name_keeps_its_config_and_writes_the_archive(coarse_run):
     assert [e.kind for e in back.events] == [e.kind for e in res.events]
 
 
+def test_the_hoop_compression_instant_is_stored(coarse_run):
+    """The state at a recorded event's instant is in the result: there sigma2 has just reached zero at X."""
+    res, _ = coarse_run
+    hoop = [e for e in res.events if e.kind == "hoop_compression"]
+    assert len(hoop) == 1
+    i = np.flatnonzero(res.t == hoop[0].t)
+    assert len(i) == 1
+    s2 = res.cells["sigma2"][i[0]]
+    assert abs(s2.min()) < 1e-6 * s2.max()
+    assert res.X_mid[np.argmin(s2)] == pytest.approx(hoop[0].data["X"])
+    j = int(np.argmin(s2))
+    before = res.cells["sigma2"][i[0] - 1]
+    assert before[j] > 1e-3 * before.max()  # that cell still in tension at the output before
+
+
 def test_save_and_load_round_trip_and_a_short_repr(coarse_run, tmp_path):
     res, _ = coarse_run
     out = res.save(tmp_path / "again.h5")

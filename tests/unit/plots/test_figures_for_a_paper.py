@@ -101,7 +101,7 @@ def test_xi_at_the_pole_is_one_curve_and_the_pair_is_shown_where_it_differs():
     xi = [t for t in labels if "xi" in t]
     assert [t for t in xi if "pole" in t] == [r"$\xi_1 = \xi_2$ at the pole"]
     assert sum("at $X$" in t for t in xi) == 2
-    r2 = dataclasses.replace(r, branches={"xi1": xi1, "xi2": xi1 * 1.1})  # differing at the pole too: both drawn
+    r2 = dataclasses.replace(r, branches={"xi1": xi1, "xi2": xi1 * 1.1})  # 10 % apart at the pole: both drawn
     assert sum("pole" in t for t in _legend(plots.plot_pole_and_xi(r2).axes[0]) if "xi" in t) == 2
 
 
