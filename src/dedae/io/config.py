@@ -173,7 +173,8 @@ class Config:
 def load_config(path_or_mapping, overrides: Iterable = ()) -> Config:
     """Load, merge with :data:`DEFAULTS`, apply ``overrides`` and validate.
 
-    ``path_or_mapping``: a YAML file path, the name of a shipped scene (``dedae scenes``), a mapping of (possibly partial) config keys, or a :class:`Config`.
+    ``path_or_mapping``: a YAML file path, the name of a shipped scene (``dedae scenes``), a mapping of
+    (possibly partial) config keys, or a :class:`Config`.
     ``overrides``: ``"a.b=value"`` strings (value parsed as YAML) or ``(key, value)`` pairs.
     """
     source = None
@@ -251,7 +252,8 @@ def read_file(p: Path, kind: str = "config", mapping: str = "a YAML mapping of c
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise ConfigError(key, "no such file or shipped scene", allowed + " or a name listed by 'dedae scenes'") from None
+        raise ConfigError(key, "no such file or shipped scene",
+                          allowed + " or a name listed by 'dedae scenes'") from None
     except IsADirectoryError:
         raise ConfigError(key, "is a directory", allowed) from None
     except UnicodeDecodeError:
