@@ -207,9 +207,11 @@ STUDY_COLUMNS = ("status", "critical_kind", "critical_phi", "snap_t", "hoop_t", 
                  "long_limit_phi")
 
 
-def _study_info(args, sweep) -> int:
+def _study_info(args) -> int:
     """``dedae info STUDY/study.h5``: the study's table, one line per case."""
-    table = sweep.read_study(args.archive)
+    from dedae.studies.table import load_study_table
+
+    table = load_study_table(args.archive)
     d = table.summary()
     if args.json:
         print(json.dumps(d, allow_nan=False))
@@ -237,10 +239,10 @@ def _study_info(args, sweep) -> int:
 
 def cmd_info(args) -> int:
     from dedae.io import archive
-    from dedae.studies import sweep
+    from dedae.studies.table import is_study_table
 
-    if sweep.is_study_table(args.archive):
-        return _study_info(args, sweep)
+    if is_study_table(args.archive):
+        return _study_info(args)
     d = archive.info(args.archive)
     if args.json:
         print(json.dumps(d, allow_nan=False))
@@ -310,25 +312,39 @@ def cmd_equilibria(args) -> int:
 
 def cmd_plot(args) -> int:
     from dedae.io import archive
-    from dedae.studies import sweep
+    from dedae.studies.table import is_study_table, load_study_table
 
-    study = sweep.read_study(args.archive) if sweep.is_study_table(args.archive) else None
+    study = load_study_table(args.archive) if is_study_table(args.archive) else None
     if study is None:
         archive.info(args.archive)  # damaged or missing archive: exit 2 before anything is written
     outdir = args.output
     if not outdir:
         stem = os.path.splitext(os.path.basename(args.archive))[0]
         outdir = os.path.join(os.path.dirname(args.archive), f"{stem}_plots")
+    if args.dpi is not None and not 10 <= args.dpi <= 2400:
+        raise ConfigError("--dpi", f"{args.dpi} is out of range", "an integer in [10, 2400]")
     check_output_dir(outdir, "-o")
 
     if study is not None:  # a study's table: its critical-voltage figures
-        paths = _lazy("dedae.plots.study", "plotting").plot_study(study.rows, study.varied, outdir)
+        paths = _lazy("dedae.plots.study", "plotting").plot_study(study.rows, study.varied, outdir,
+                                                                            file_format=args.format, dpi=args.dpi)
         if not paths:
             log.warning(f"{args.archive}: no case has a critical voltage yet; no study figure drawn")
     else:
-        paths = _lazy("dedae.plots.results", "plotting").plot_archive(args.archive, outdir)
+        paths = _lazy("dedae.plots.results", "plotting").plot_archive(args.archive, outdir, file_format=args.format,
+                                                                                    dpi=args.dpi)
     for p in paths:
         print(p)
+    return EXIT_OK
+
+
+def cmd_scenes(args) -> int:
+    from dedae.io.scenes import shipped_scenes
+
+    scenes = shipped_scenes()
+    width = max((len(s.name) for s in scenes), default=0)
+    for s in scenes:  # studies are run with dedae sweep, scenes with dedae run: the kind says which
+        print(f"{s.name:<{width}s}  {s.kind:<5s}  {s.description}")
     return EXIT_OK
 
 
@@ -438,13 +454,17 @@ def build_parser() -> argparse.ArgumentParser:
         return sub.add_parser(name, parents=[common], **kw)
 
     r = command("run", help="run a YAML scene and write its HDF5 archive")
-    r.add_argument("config", metavar="CONFIG", help="scene file (YAML)")
+    r.add_argument("config", metavar="CONFIG", help="scene file (YAML) or the name of a shipped scene (dedae scenes)")
     r.add_argument("-o", "--output", metavar="ARCHIVE",
                    help="archive path (default: output.archive); an existing dedae archive there is replaced, any "
                         "other existing file (e.g. the config itself) is refused")
     r.add_argument("--set", action="append", metavar="KEY=VALUE", default=[],
                    help="override a config key; VALUE is YAML (repeatable)")
     r.set_defaults(func=cmd_run)
+
+    sc = command("scenes", help="the shipped scenes and studies, one line each: name, kind, description "
+                 "(dedae run NAME, dedae sweep NAME)")
+    sc.set_defaults(func=cmd_scenes)
 
     i = command("info", help="summarise an archive, or a study's study.h5")
     i.add_argument("archive", metavar="ARCHIVE", help="a run's archive (.h5) or a study's study.h5")
@@ -465,10 +485,14 @@ def build_parser() -> argparse.ArgumentParser:
     pl = command("plot", help="the figures that fit an archive's analysis, or a study's study.h5")
     pl.add_argument("archive", metavar="ARCHIVE", help="a run's archive (.h5) or a study's study.h5")
     pl.add_argument("-o", "--output", metavar="DIR", help="output folder (default: <archive stem>_plots)")
+    pl.add_argument("--format", choices=("png", "pdf", "svg"), default="png",
+                    help="file format of the figures (default: png; pdf and svg are vector graphics)")
+    pl.add_argument("--dpi", type=_int, default=None, help="resolution of png figures (default: 150)")
     pl.set_defaults(func=cmd_plot)
 
     sw = command("sweep", help="a parameter study on dask.distributed: one archive per case, a table")
-    sw.add_argument("study", metavar="STUDY", help="study file (YAML): base scene, keys to vary")
+    sw.add_argument("study", metavar="STUDY", help="study file (YAML): base scene, keys to vary; or a shipped "
+                    "study's name (dedae scenes)")
     sw.add_argument("--workers", type=_int, default=None, help="LocalCluster worker processes (default: cores)")
     sw.add_argument("--scheduler", metavar="ADDRESS", default=None,
                     help="run on an existing dask cluster (e.g. tcp://host:8786) instead of a LocalCluster")

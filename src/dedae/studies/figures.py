@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dedae.io.scenes import SCENES_DIR
 from dedae.plots import access as A
 from dedae.plots.paper import FIG5_P, FIG5_PHI, draw_all, result_of
 
@@ -35,7 +36,7 @@ def default_config_dir() -> Path:
     here = Path.cwd() / "configs"
     if here.is_dir():
         return here
-    return Path(__file__).resolve().parents[2] / "configs"
+    return SCENES_DIR  # the shipped scenes (the repository's configs/ is the same folder)
 
 
 def scene_files(config_dir) -> list[Path]:
@@ -216,7 +217,7 @@ def summary(runs, out, notes, total_s) -> str:
             r = result_of(runs, f"{fig}_{tag}_vc{vc}")
             c = (r.critical or {}) if r is not None else {}
             cell = f"{_g(c.get('phi'))} ({c.get('kind', 'none')})" if c else "none"
-            snaps = [e for e in (r.events if r is not None else ()) if e.kind == "snap_through" and e.t > 0]
+            snaps = [e for e in (r.events if r is not None else ()) if e.kind == "snap_through" and e.after_start]
             cell += (f"; first snap at phi = {_g(snaps[0].phi)}, V {_g(snaps[0].data.get('V_before'))} -> "
                      f"{_g(snaps[0].data.get('V_after'))}" if snaps else "; no snap-through")
             row.append(cell)
@@ -266,7 +267,8 @@ def main(outdir="outputs/figures", config_dir=None, overrides=(), force=False, w
 def _cli(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m dedae.figures", description=__doc__.splitlines()[0])
     ap.add_argument("outdir", nargs="?", default="outputs/figures")
-    ap.add_argument("--configs", default=None, help="folder of fig*.yaml scenes (default: ./configs)")
+    ap.add_argument("--configs", default=None,
+                    help="folder of fig*.yaml scenes (default: ./configs if there, else the shipped scenes)")
     ap.add_argument("--workers", type=int, default=None)
     ap.add_argument("--force", action="store_true", help="re-run every scene even if its archive is up to date")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",

@@ -39,6 +39,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from dedae.io.config import Config, ConfigError, dump_yaml, load_config, read_file
+from dedae.io.scenes import resolve_file
 
 log = logging.getLogger(__name__)
 
@@ -190,7 +191,7 @@ def load_study(path_or_mapping, overrides: Iterable = (), folder: str | None = N
 
     ``overrides`` ("key=value" strings or (key, value) pairs) apply to the base scene of every case."""
     if isinstance(path_or_mapping, (str, os.PathLike)):
-        p = Path(path_or_mapping)
+        p = resolve_file(path_or_mapping)  # a path, else a shipped study of that name
         raw = read_file(p, "study", "a YAML mapping with base and vary")
         stem, root, source = p.stem, p.parent, str(p)
     else:
@@ -341,7 +342,9 @@ def row_of(path: str) -> dict:
         row.update(critical_kind=c.get("kind", ""), critical_phi=c.get("phi"), critical_t=c.get("t"),
                    critical_V=c.get("V"), creep_growth_phi=c.get("after_creep_growth_phi"),
                    critical_sharpness=c.get("sharpness"))
-    snaps = [e for e in d["events"] if e["kind"] == "snap_through" and e["t"] > 0]
+    # a quasi-static path (limit rows) has no time: its t is null, its snaps are those past the inflation
+    snaps = [e for e in d["events"] if e["kind"] == "snap_through"
+             and (e["t"] > 0 if e["t"] is not None else (e.get("stage") != "inflation" and e["phi"] > 0))]
     if snaps:
         e = snaps[0]
         row.update(snap_t=e["t"], snap_phi=e["phi"], snap_V_before=e.get("V_before"), snap_V_after=e.get("V_after"))
@@ -428,68 +431,6 @@ def read_table(path: str) -> list[dict]:
         data = {c: g[c].asstr()[...].tolist() if g[c].dtype.kind == "O" else g[c][...].tolist() for c in cols}
     n = len(next(iter(data.values()))) if data else 0
     return [{c: data[c][i] for c in cols} for i in range(n)]
-
-
-@dataclass(frozen=True)
-class StudyTable:
-    """A study's table read back from its ``study.h5``: the study's name, the varied keys (in the table's
-    column order), one dict per case, and the file's attributes (``study_yaml``, ``dedae_version``,
-    ``updated``, ``cases``, ``runs``, ``wall_s``)."""
-
-    path: str
-    name: str
-    varied: list
-    rows: list
-    attrs: dict
-
-    def summary(self) -> dict:
-        """The JSON object of ``dedae info STUDY/study.h5 --json`` (strict JSON types, NaN as null)."""
-        from dedae.io.archive import json_safe
-
-        a = self.attrs
-        return json_safe({"kind": "study", "name": self.name, "varied": self.varied, "cases": len(self.rows),
-                          "status": self.status_counts(), "dedae_version": str(a.get("dedae_version", "")),
-                          "updated": str(a.get("updated", "")), "wall_s": a.get("wall_s"), "rows": self.rows})
-
-    def status_counts(self) -> dict:
-        """How many cases have each status (``failed: ...`` and ``error: ...`` counted by their word)."""
-        out: dict[str, int] = {}
-        for r in self.rows:
-            word = str(r["status"]).split(":", 1)[0]
-            out[word] = out.get(word, 0) + 1
-        return out
-
-
-def is_study_table(path) -> bool:
-    """True when ``path`` is a study table written by :func:`write_table` (an HDF5 file with a ``study_yaml``
-    attribute and a ``cases`` group); never raises."""
-    try:
-        import h5py
-
-        with h5py.File(os.fspath(path), "r") as f:
-            return "study_yaml" in f.attrs and "cases" in f and "columns" in f["cases"].attrs
-    except Exception:
-        return False
-
-
-def read_study(path) -> StudyTable:
-    """The :class:`StudyTable` of a ``study.h5``; an unreadable file is an ArchiveError naming it."""
-    import h5py
-
-    from dedae.io.archive import ArchiveError
-
-    path = os.fspath(path)
-    try:
-        rows = read_table(path)
-        with h5py.File(path, "r") as f:
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v.item() if hasattr(v, "item") else v)
-                     for k, v in f.attrs.items()}
-            cols = json.loads(f["cases"].attrs["columns"])
-    except Exception as e:
-        reason = str(e).splitlines()[0][:200] if str(e).strip() else type(e).__name__
-        raise ArchiveError(f"{path}: damaged or not a study table ({reason})") from None
-    varied = cols[1:cols.index("role")] if "role" in cols else []
-    return StudyTable(path=path, name=str(attrs.get("name", "")), varied=varied, rows=rows, attrs=attrs)
 
 
 # =========================================================================================== execution

@@ -10,6 +10,7 @@ import pytest
 from dedae import cli
 from dedae.studies import progress as progress_mod
 from dedae.studies import sweep
+from dedae.studies.table import is_study_table
 
 SCENE = "voltage:\n  phi: 0.12\nair:\n  chamber_volume: 275\n"
 BASE = {"material": {"k": 0.5}, "voltage": {"program": "ramp", "rate": 1.0, "phi_end": 0.2},
@@ -40,7 +41,7 @@ def _study_table(tmp_path):
 
 def test_info_on_a_study_table_summarises_it(tmp_path, capsys):
     st, path = _study_table(tmp_path)
-    assert sweep.is_study_table(path)
+    assert is_study_table(path)
     assert cli.main(["info", path]) == 0
     out, err = capsys.readouterr()
     assert err == "" and "damaged" not in out
