@@ -39,7 +39,8 @@ def run(config, overrides=(), archive=None, **kw):
     ``--set``. ``archive``: a path writes the HDF5 archive there, checkpointed during the run like ``dedae
     run``'s (None: nothing is written; ``Result.save`` can write it later). Other keyword arguments
     (``observer``: a :class:`dedae.analyses.observer.Observer`) go to :func:`dedae.studies.job.run_config`.
-    Bad input raises :class:`dedae.io.config.ConfigError`.
+    Bad input, or an ``archive`` path that is an existing file other than a dedae archive, raises
+    :class:`dedae.io.config.ConfigError` (the file is left untouched).
     """
     from dedae.io.config import Config
     from dedae.studies import job
@@ -53,6 +54,10 @@ def run(config, overrides=(), archive=None, **kw):
         raise TypeError(f"dedae.run: {', '.join(kw)} cannot be combined with archive=")
     import os
 
+    from dedae.io.archive import check_replaceable
+
+    # as dedae run -o: never write over a user's file (a non-archive, or the scene's own config)
+    check_replaceable(archive, "archive", protect=(cfg.source,) if cfg.source else ())
     folder = os.path.dirname(os.path.abspath(os.fspath(archive)))
     os.makedirs(folder, exist_ok=True)
     return job.run_to_archive(cfg, os.fspath(archive), {"command": "dedae.run", "cwd": os.getcwd(),

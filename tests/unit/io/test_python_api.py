@@ -150,3 +150,18 @@ def test_a_real_quasistatic_path_is_over_phi(tmp_path):
     snaps = [e for e in res.events if e.kind == "snap_through" and e.after_start]
     assert snaps and all(math.isnan(e.t) and 0.1 < e.phi < 0.2 for e in snaps)
     assert row_of(str(tmp_path / "q.h5"))["snap_phi"] == pytest.approx(snaps[0].phi)
+
+
+def test_run_with_an_archive_never_writes_over_a_users_file(tmp_path):
+    from dedae.io.config import ConfigError
+
+    notes = tmp_path / "notes.txt"
+    notes.write_bytes(b"my notes\n")
+    scene = tmp_path / "scene.yaml"
+    scene.write_text("name: mine\nnumerics:\n  cells: 12\ntime:\n  t_end: 0.1\n")
+    before = scene.read_bytes()
+    with pytest.raises(ConfigError, match="archive"):
+        dedae.run(str(scene), archive=notes)
+    with pytest.raises(ConfigError, match="own config"):
+        dedae.run(str(scene), archive=scene)
+    assert notes.read_bytes() == b"my notes\n" and scene.read_bytes() == before
