@@ -13,12 +13,113 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 from dedae.discrete.grid import Grid
 from dedae.discrete.sparse import csc_scatter
 from dedae.model.material import Material, PointResponse, response
 
 THIRD_PI = np.pi / 3.0
+_NO_BLOCKS = np.empty((0, 4, 4))
+
+
+@njit(cache=True)
+def _kinematics_kernel(q, dX, X_sum, nodes, cells):
+    """Node coordinates from the unknowns (grid.py's layout) into nodes = (x, z) and per cell
+    cells = (dx, dz, length, l1, l2)."""
+    N = dX.size
+    x = nodes[0]
+    z = nodes[1]
+    x[0] = 0.0
+    z[0] = q[0]
+    for i in range(1, N):
+        x[i] = q[2 * i - 1]
+        z[i] = q[2 * i]
+    x[N] = 1.0
+    z[N] = 0.0
+    for j in range(N):
+        dx = x[j + 1] - x[j]
+        dz = z[j + 1] - z[j]
+        length = np.sqrt(dx * dx + dz * dz)
+        cells[0, j] = dx
+        cells[1, j] = dz
+        cells[2, j] = length
+        cells[3, j] = length / dX[j]
+        cells[4, j] = (x[j + 1] + x[j]) / X_sum[j]
+
+
+@njit(cache=True)
+def _cell_kernel(x, z, dx, dz, length, l1, l2, dX, X_sum, weight, S1, S2, H11, H12, H22, hessian,
+                 dl1, dl2, grad, hess, vgrad, vhess):
+    """Per cell j, u = (x_j, z_j, x_j+1, z_j+1): d l1/du, d l2/du, the local gradient w (W1 dl1 + W2 dl2) with
+    W_i = S_i / l_i, and with ``hessian`` the local Hessian w (sum_ij W_ij dl_i dl_j^T + W1 D^T (I - n n^T) D / (L dX))
+    (W11 = (H11 - S1)/l1^2, W12 = H12/(l1 l2), W22 = (H22 - S2)/l2^2); the frustum volume's gradient and Hessian.
+    Returns the enclosed volume (exact frustum sum)."""
+    V = 0.0
+    for j in range(dX.size):
+        inv = 1.0 / (length[j] * dX[j])
+        nx = dx[j] * inv
+        nz = dz[j] * inv
+        dl1[j, 0] = -nx
+        dl1[j, 1] = -nz
+        dl1[j, 2] = nx
+        dl1[j, 3] = nz
+        c2 = 1.0 / X_sum[j]
+        dl2[j, 0] = c2
+        dl2[j, 1] = 0.0
+        dl2[j, 2] = c2
+        dl2[j, 3] = 0.0
+        w = weight[j]
+        W1 = S1[j] / l1[j]
+        W2 = S2[j] / l2[j]
+        for a in range(4):
+            grad[j, a] = w * (W1 * dl1[j, a] + W2 * dl2[j, a])
+        # frustum: (pi/3) h (a^2 + a b + b^2), h = z_j - z_j+1
+        xa = x[j]
+        xb = x[j + 1]
+        h = z[j] - z[j + 1]
+        sq = xa * xa + xa * xb + xb * xb
+        V += THIRD_PI * h * sq
+        vgrad[j, 0] = THIRD_PI * h * (2.0 * xa + xb)
+        vgrad[j, 1] = THIRD_PI * sq
+        vgrad[j, 2] = THIRD_PI * h * (xa + 2.0 * xb)
+        vgrad[j, 3] = -THIRD_PI * sq
+        if not hessian:
+            continue
+        W11 = (H11[j] - S1[j]) / (l1[j] * l1[j])
+        W12 = H12[j] / (l1[j] * l2[j])
+        W22 = (H22[j] - S2[j]) / (l2[j] * l2[j])
+        for a in range(4):
+            r1 = W11 * dl1[j, a] + W12 * dl2[j, a]
+            r2 = W12 * dl1[j, a] + W22 * dl2[j, a]
+            for b in range(4):
+                hess[j, b, a] = dl1[j, b] * r1 + dl2[j, b] * r2
+        # curvature of the segment length: D^T (I - n n^T) D / (L dX), n the unit tangent
+        tx = dx[j] / length[j]
+        tz = dz[j] / length[j]
+        c = W1 * inv
+        pxx = c * (1.0 - tx * tx)
+        pxz = -c * tx * tz
+        pzz = c * (1.0 - tz * tz)
+        for o in range(2):
+            sgn = 1.0 if o == 0 else -1.0
+            for (ra, ca) in ((0, 2 * o), (2, 2 - 2 * o)):
+                hess[j, ra, ca] += sgn * pxx
+                hess[j, ra, ca + 1] += sgn * pxz
+                hess[j, ra + 1, ca] += sgn * pxz
+                hess[j, ra + 1, ca + 1] += sgn * pzz
+        for a in range(4):
+            for b in range(4):
+                hess[j, a, b] *= w
+                vhess[j, a, b] = 0.0
+        vhess[j, 0, 0] = 2.0 * THIRD_PI * h
+        vhess[j, 2, 2] = 2.0 * THIRD_PI * h
+        vhess[j, 0, 2] = vhess[j, 2, 0] = THIRD_PI * h
+        vhess[j, 0, 1] = vhess[j, 1, 0] = THIRD_PI * (2.0 * xa + xb)
+        vhess[j, 0, 3] = vhess[j, 3, 0] = -THIRD_PI * (2.0 * xa + xb)
+        vhess[j, 2, 1] = vhess[j, 1, 2] = THIRD_PI * (xa + 2.0 * xb)
+        vhess[j, 2, 3] = vhess[j, 3, 2] = -THIRD_PI * (xa + 2.0 * xb)
+    return V
 
 
 def _frustums(x, z, hessian: bool = True):
@@ -110,11 +211,11 @@ class Membrane:
 
     # ---------------------------------------------------------------- kinematics and volume
     def kinematics(self, q: np.ndarray) -> Kinematics:
-        x, z = self.grid.split(q)
-        dx = np.diff(x)
-        dz = np.diff(z)
-        length = np.hypot(dx, dz)
-        return Kinematics(x, z, dx, dz, length, length / self.dX, (x[1:] + x[:-1]) / self.X_sum)
+        N = self.grid.cells
+        nodes = np.empty((2, N + 1))
+        cells = np.empty((5, N))
+        _kinematics_kernel(np.asarray(q, dtype=float), self.dX, self.X_sum, nodes, cells)
+        return Kinematics(nodes[0], nodes[1], cells[0], cells[1], cells[2], cells[3], cells[4])
 
     def volume(self, q: np.ndarray) -> float:
         x, z = self.grid.split(q)
@@ -157,38 +258,20 @@ class Membrane:
         """Local energy derivatives of every cell (docs/numerics.md: the residual is the exact gradient)."""
         kin = self.kinematics(q)
         resp = response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi, second=hessian)
-        l1, l2 = kin.l1, kin.l2
-        dl1, dl2, inv = self.stretch_derivatives(kin, self.dX, self.X_sum)
+        N = self.grid.cells
+        dl1 = np.empty((N, 4))
+        dl2 = np.empty((N, 4))
+        grad = np.empty((N, 4))
+        vgrad = np.empty((N, 4))
+        hess = np.empty((N, 4, 4)) if hessian else _NO_BLOCKS
+        vhess = np.empty((N, 4, 4)) if hessian else _NO_BLOCKS
         S1, S2 = resp.S
-        W1 = S1 / l1
-        W2 = S2 / l2
-        w = self.weight
-        grad = w[:, None] * (W1[:, None] * dl1 + W2[:, None] * dl2)
-        hess = None
-        if hessian:
-            H11, H12, H22 = resp.H
-            W11 = (H11 - S1) / (l1 * l1)
-            W12 = H12 / (l1 * l2)
-            W22 = (H22 - S2) / (l2 * l2)
-            # sum_ij W_ij dl_i dl_j^T as two outer products: dl1 (W11 dl1 + W12 dl2)^T + dl2 (W12 dl1 + W22 dl2)^T
-            r1 = W11[:, None] * dl1 + W12[:, None] * dl2
-            r2 = W12[:, None] * dl1 + W22[:, None] * dl2
-            hess = dl1[:, :, None] * r1[:, None, :] + dl2[:, :, None] * r2[:, None, :]
-            # curvature of the segment length: D^T (I - n n^T) D / (L dX)
-            nx = kin.dx / kin.length
-            nz = kin.dz / kin.length
-            c = W1 * inv
-            P = np.empty((len(c), 2, 2))
-            P[:, 0, 0] = c * (1 - nx * nx)
-            P[:, 0, 1] = P[:, 1, 0] = -c * nx * nz
-            P[:, 1, 1] = c * (1 - nz * nz)
-            hess[:, 0:2, 0:2] += P
-            hess[:, 2:4, 2:4] += P
-            hess[:, 0:2, 2:4] -= P
-            hess[:, 2:4, 0:2] -= P
-            hess *= w[:, None, None]
-        V, vg, vh = _frustums(kin.x, kin.z, hessian)
-        return CellTerms(kin, resp, dl1, dl2, grad, hess, V, vg, vh)
+        H11, H12, H22 = resp.H if hessian else (S1, S1, S1)  # unread without the Hessian
+        V = _cell_kernel(kin.x, kin.z, kin.dx, kin.dz, kin.length, kin.l1, kin.l2, self.dX, self.X_sum, self.weight,
+                         S1, S2, H11, H12, H22, hessian, dl1, dl2, grad, hess, vgrad, vhess)
+        if not hessian:
+            hess = vhess = None
+        return CellTerms(kin, resp, dl1, dl2, grad, hess, V, vgrad, vhess)
 
     def energy(self, q, zeta1=None, zeta2=None, phi: float = 0.0) -> float:
         kin = self.kinematics(q)

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 
 class InadmissibleState(ValueError):
@@ -61,6 +62,11 @@ class Material:
     def n_branches(self) -> int:
         return len(self.branches)
 
+    def branch_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(shares, jlims) of the branches as float arrays: what the compiled response reads."""
+        return (np.array([b.share for b in self.branches], dtype=float),
+                np.array([b.jlim for b in self.branches], dtype=float))
+
     def short_time(self) -> "Material":
         """xi = 1 frozen: every spring sees l. Equal Jlim gives the hyperelastic membrane of modulus 1;
         otherwise the branches stay, frozen (the caller keeps zeta = 0)."""
@@ -78,30 +84,37 @@ def gent(e1, e2, mu, jlim):
 
     Returns W, (s1, s2) = dW/de, (h11, h12, h22) = d2W/de2 and g = 1 - I/J, all arrays of e1's shape.
     Where g <= 0 the values are NaN; callers decide whether that is an error (``check_admissible``)."""
-    e1 = np.asarray(e1, dtype=float)
-    e2 = np.asarray(e2, dtype=float)
-    return _gent_squared(np.exp(2.0 * e1), np.exp(2.0 * e2), mu, jlim, True)
+    e1, e2 = np.broadcast_arrays(np.asarray(e1, dtype=float), np.asarray(e2, dtype=float))
+    a1 = np.ascontiguousarray(np.exp(2.0 * e1)).ravel()
+    a2 = np.ascontiguousarray(np.exp(2.0 * e2)).ravel()
+    out = np.empty((7, a1.size))
+    _gent_kernel(a1, a2, float(mu), float(jlim), out)
+    W, s1, s2, h11, h12, h22, g = (v.reshape(e1.shape) for v in out)
+    return W, (s1, s2), (h11, h12, h22), g
 
 
-def _gent_squared(a1, a2, mu, jlim, second: bool):
-    """``gent`` from the squared stretches a_i = exp(2 e_i) (the form response() has at hand: no log/exp
-    round trip for the equilibrium spring); ``second=False`` skips the second derivatives (returns None)."""
+@njit(cache=True)
+def gent_point(a1, a2, mu, jlim):
+    """The Gent spring at one point from its squared stretches a_i = exp(2 e_i) (paper 2.8, 2.10, 2.11): the one
+    copy of the law every compiled kernel calls. Returns (W, s1, s2, h11, h12, h22, g) with g = 1 - I/J; W, s and h
+    are NaN where g <= 0 (past the lock) or a stretch is not positive (a NaN a_i)."""
     c = 1.0 / (a1 * a2)
     g = 1.0 - (a1 + a2 + c - 3.0) / jlim
-    with np.errstate(invalid="ignore", divide="ignore"):
-        gpos = g if np.all(g > 0.0) else np.where(g > 0.0, g, np.nan)
-        r = mu / gpos
-        W = (-0.5 * mu * jlim) * np.log(gpos)
-        d1 = a1 - c
-        d2 = a2 - c
-        s1 = r * d1
-        s2 = r * d2
-        h = None
-        if second:
-            q = (2.0 / jlim) * r / gpos
-            r2 = 2.0 * r
-            h = (r2 * (a1 + c) + q * d1 * d1, r2 * c + q * d1 * d2, r2 * (a2 + c) + q * d2 * d2)
-    return W, (s1, s2), h, g
+    if not g > 0.0:
+        return np.nan, np.nan, np.nan, np.nan, np.nan, np.nan, g
+    r = mu / g
+    d1 = a1 - c
+    d2 = a2 - c
+    q = (2.0 / jlim) * r / g
+    r2 = 2.0 * r
+    return ((-0.5 * mu * jlim) * np.log(g), r * d1, r * d2,
+            r2 * (a1 + c) + q * d1 * d1, r2 * c + q * d1 * d2, r2 * (a2 + c) + q * d2 * d2, g)
+
+
+@njit(cache=True)
+def _gent_kernel(a1, a2, mu, jlim, out):
+    for j in range(a1.size):
+        out[0, j], out[1, j], out[2, j], out[3, j], out[4, j], out[5, j], out[6, j] = gent_point(a1[j], a2[j], mu, jlim)
 
 
 @dataclass(frozen=True)
@@ -129,47 +142,76 @@ def response(material: Material, l1, l2, zeta1=None, zeta2=None, phi: float = 0.
     ``zeta1, zeta2`` are the dashpot log-stretches, shape (n_branches, n_points) (None: all zero).
     ``second=False`` leaves out the second derivatives (``H`` and ``branch_h`` are None): residuals need
     only stresses. Each spring is a Gent spring in its own log-strains e_i - zeta_i, evaluated from
-    the squared elastic stretches l_i^2 exp(-2 zeta_i)."""
-    l1 = np.asarray(l1, dtype=float)
-    l2 = np.asarray(l2, dtype=float)
-    L1, L2 = l1 * l1, l2 * l2
-    if not (np.all(l1 > 0) and np.all(l2 > 0)):
-        L1 = np.where(l1 > 0, L1, np.nan)
-        L2 = np.where(l2 > 0, L2, np.nan)
-    nb = material.n_branches
+    the squared elastic stretches l_i^2 exp(-2 zeta_i) (one compiled pass over the points)."""
+    l1, l2 = np.broadcast_arrays(np.asarray(l1, dtype=float), np.asarray(l2, dtype=float))
     shape = l1.shape
-    W, S1, S2, lock = np.zeros(shape), np.zeros(shape), np.zeros(shape), np.zeros(shape)
-    H = [np.zeros(shape) for _ in range(3)] if second else None
-    bs1, bs2 = np.empty((nb,) + shape), np.empty((nb,) + shape)
-    bh = [np.empty((nb,) + shape) for _ in range(3)] if second else None
-    springs = [(L1, L2, material.k, material.jlim, None)] if material.k > 0.0 else []
-    for b, br in enumerate(material.branches):
-        a1 = L1 if zeta1 is None else L1 * np.exp(-2.0 * zeta1[b])
-        a2 = L2 if zeta2 is None else L2 * np.exp(-2.0 * zeta2[b])
-        springs.append((a1, a2, br.share, br.jlim, b))
-    for a1, a2, mu, jlim, b in springs:  # a handful of springs, never a loop over cells
-        w, (s1, s2), h, g = _gent_squared(a1, a2, mu, jlim, second)
-        W += w
-        S1 += s1
-        S2 += s2
-        np.maximum(lock, 1.0 - g, out=lock)
-        if b is not None:
-            bs1[b], bs2[b] = s1, s2
-        if second:
-            for i in range(3):
-                H[i] += h[i]
-                if b is not None:
-                    bh[i][b] = h[i]
-    # ideal dielectric with the battery: -(phi^2/2) exp(2 e1 + 2 e2)
-    el = (phi * phi) * (L1 * L2)
-    W -= 0.5 * el
-    S1 -= el
-    S2 -= el
+    n = l1.size
+    nb = material.n_branches
+    z1 = _branch_field(zeta1, nb, n)
+    z2 = _branch_field(zeta2, nb, n)
+    shares, jlims = material.branch_arrays()
+    point = np.empty((7 if second else 4, n))
+    branch = np.empty((5 if second else 2, nb, n))
+    _response_kernel(np.ascontiguousarray(l1).ravel(), np.ascontiguousarray(l2).ravel(), z1, z2,
+                     float(material.k), float(material.jlim), shares, jlims, float(phi), second, point, branch)
+    pt = [v.reshape(shape) for v in point]
+    br = [v.reshape((nb,) + shape) for v in branch]
     if second:
-        for acc in H:
-            acc -= 2.0 * el
-        return PointResponse(W, (S1, S2), tuple(H), (bs1, bs2), tuple(bh), lock)
-    return PointResponse(W, (S1, S2), None, (bs1, bs2), None, lock)
+        return PointResponse(pt[0], (pt[1], pt[2]), (pt[4], pt[5], pt[6]), (br[0], br[1]), (br[2], br[3], br[4]), pt[3])
+    return PointResponse(pt[0], (pt[1], pt[2]), None, (br[0], br[1]), None, pt[3])
+
+
+def _branch_field(zeta, nb: int, n: int) -> np.ndarray:
+    if zeta is None:
+        return np.zeros((nb, n))
+    return np.ascontiguousarray(np.asarray(zeta, dtype=float).reshape(nb, n))
+
+
+@njit(cache=True)
+def _response_kernel(l1, l2, z1, z2, k, jlim, shares, jlims, phi, second, point, branch):
+    """``response`` over points j: point[0..3] = W_hat, S1, S2, lock (+ H11, H12, H22 in point[4..6] with
+    ``second``); branch[0..1] = (s1b, s2b) (+ h11b, h12b, h22b in branch[2..4])."""
+    nb = shares.size
+    ph2 = phi * phi
+    for j in range(l1.size):
+        L1 = l1[j] * l1[j] if l1[j] > 0.0 else np.nan
+        L2 = l2[j] * l2[j] if l2[j] > 0.0 else np.nan
+        W = S1 = S2 = H11 = H12 = H22 = lock = 0.0
+        for b in range(-1, nb):  # the equilibrium spring (b = -1, when k > 0), then each branch
+            if b < 0:
+                if k <= 0.0:
+                    continue
+                a1, a2, mu, jl = L1, L2, k, jlim
+            else:
+                a1, a2, mu, jl = L1 * np.exp(-2.0 * z1[b, j]), L2 * np.exp(-2.0 * z2[b, j]), shares[b], jlims[b]
+            w, s1, s2, h11, h12, h22, g = gent_point(a1, a2, mu, jl)
+            W += w
+            S1 += s1
+            S2 += s2
+            v = 1.0 - g
+            if lock == lock and not v <= lock:  # np.maximum: a NaN stays
+                lock = v
+            if b >= 0:
+                branch[0, b, j] = s1
+                branch[1, b, j] = s2
+            if second:
+                H11 += h11
+                H12 += h12
+                H22 += h22
+                if b >= 0:
+                    branch[2, b, j] = h11
+                    branch[3, b, j] = h12
+                    branch[4, b, j] = h22
+        # ideal dielectric with the battery: -(phi^2/2) exp(2 e1 + 2 e2)
+        el = ph2 * (L1 * L2)
+        point[0, j] = W - 0.5 * el
+        point[1, j] = S1 - el
+        point[2, j] = S2 - el
+        point[3, j] = lock
+        if second:
+            point[4, j] = H11 - 2.0 * el
+            point[5, j] = H12 - 2.0 * el
+            point[6, j] = H22 - 2.0 * el
 
 
 def check_admissible(l1, l2, resp: PointResponse) -> None:

@@ -25,6 +25,10 @@ from dedae.model.loading import FixedAir, VoltageProgram
 from dedae.model.material import dashpot_rates
 
 
+#: the length against which IDA measures the error of a node coordinate: the clamp radius (the length unit)
+POSITION_SCALE = 1.0
+
+
 @dataclass(frozen=True)
 class Layout:
     n_shape: int
@@ -82,6 +86,19 @@ class BalloonDAE:
         z1 = y[L.zeta1].reshape(L.n_branches, L.n_cells)
         z2 = y[L.zeta2].reshape(L.n_branches, L.n_cells)
         return q, z1, z2
+
+    def absolute_tolerances(self, rtol: float, atol: float) -> np.ndarray:
+        """IDA's absolute tolerance per state: ``atol`` for the dashpot log-stretches and the pressure, and at least
+        ``rtol`` times the clamp radius (the length unit, R = 1) for the node coordinates.
+
+        A position's error is measured against the balloon's size, not against its own coordinate: near the clamp
+        z -> 0, so a relative test asks there for ``atol`` absolute. Where the meridional tension is small the shape
+        is very sensitive to the dashpots (dq/dzeta ~ 1/sigma1), tolerance-level errors of zeta show in those z as
+        errors far above ``atol``, and IDA stalls at order one with tiny steps (the approach to slack of the fig. 12
+        ramp K = 0.5, Vc = 525: 10,795 steps with atol on the coordinates, a few hundred with this floor)."""
+        tol = np.full(self.layout.size, float(atol))
+        tol[: self.layout.n_shape] = max(float(atol), float(rtol) * POSITION_SCALE)
+        return tol
 
     def pressure_of(self, t, y) -> float:
         return float(y[self.layout.ip]) if self.fixed_air else float(self.gas.value)

@@ -82,7 +82,7 @@ def make_ida(dae: BalloonDAE, eventsfn, rtol: float, atol: float, linear_solver:
     """The IDA solver of a segment, with the DAE's analytic Jacobian for the chosen linear solver."""
     import sksundae as sun
 
-    common = dict(algebraic_idx=dae.layout.algebraic, rtol=rtol, atol=atol, eventsfn=eventsfn,
+    common = dict(algebraic_idx=dae.layout.algebraic, rtol=rtol, atol=dae.absolute_tolerances(rtol, atol), eventsfn=eventsfn,
                   num_events=N_EVENTS, max_num_steps=100000)
     if linear_solver == "sparse":
         def jacfn(tt, yy, yyp, res, cj, JJ):
