@@ -194,14 +194,7 @@ class Membrane:
         upper = self.h_rows <= self.h_cols
         self._band_pos = np.where(upper, (3 + self.h_rows - self.h_cols) * self.n + self.h_cols, 4 * self.n)
         self.mass = grid.node_mass
-        # CSC pattern of the q-q Hessian with a scatter map (the snap indicator's shifted factorisations)
-        pat, self._csc_map, position = csc_scatter(self.h_rows, self.h_cols, (self.n, self.n))
-        self._csc_indices, self._csc_indptr, self._csc_nnz = pat.indices, pat.indptr, pat.nnz
-        self.csc_diag = position(np.arange(self.n), np.arange(self.n))
-        d = 1.0 / np.sqrt(self.mass)
-        self._csc_scale = d[self.h_rows] * d[self.h_cols]
-        self.identity_perm = np.arange(self.n)
-        self._csc_buffer = None
+        self.inv_sqrt_mass = 1.0 / np.sqrt(self.mass)  # M^-1/2: the indicator's scaling
         # CSC pattern of the bordered (n+1) x (n+1) Newton matrix [[K, c], [r^T, d]] with its scatter map
         n = self.n
         b_rows = np.concatenate([self.h_rows, np.arange(n), np.full(n, n), [n]])
@@ -300,18 +293,6 @@ class Membrane:
         vals = np.concatenate([self.hessian_values(local), column, row, [corner]])
         data = np.bincount(self._bord_map, weights=vals, minlength=self._bord_nnz)
         return sp.csc_matrix((data, self._bord_indices, self._bord_indptr), shape=(self.n + 1, self.n + 1))
-
-    def scaled_csc(self, local: np.ndarray, shift: float) -> sp.csc_matrix:
-        """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).
-
-        One cached matrix filled in place (no constructor checks): valid until the next call."""
-        data = np.bincount(self._csc_map, weights=self.hessian_values(local) * self._csc_scale,
-                           minlength=self._csc_nnz)
-        data[self.csc_diag] -= shift
-        if self._csc_buffer is None:
-            self._csc_buffer = sp.csc_matrix((data, self._csc_indices, self._csc_indptr), shape=(self.n, self.n))
-        self._csc_buffer.data[:] = data
-        return self._csc_buffer
 
     def banded_upper(self, local: np.ndarray) -> np.ndarray:
         """Symmetric banded storage (upper form, u = 3) for scipy.linalg's *_banded routines."""

@@ -11,8 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.sparse.linalg as spla
 from scipy.linalg.lapack import dgbsv as _dgbsv
+
+from numba import njit
 
 from dedae.discrete.membrane import Membrane
 from dedae.static.problem import EquilibriumProblem, Terms
@@ -99,57 +100,126 @@ def _exact_pair(mem: Membrane, K_local, u, gamma):
         return lam, found[1]
     return lam, None
 
-def _shifted(mem: Membrane, K_local, shift):
-    """M^-1/2 K M^-1/2 - shift (CSC) and its no-pivot LU: the LDL^T factorisation, whose pivots
-    give the inertia (Sylvester), and whose solves give the inverse iteration."""
-    B = mem.scaled_csc(K_local, shift)
-    lu = spla.splu(B, permc_spec="NATURAL", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-    if not np.array_equal(lu.perm_r, mem.identity_perm):  # a pivot was exchanged: no inertia
-        raise np.linalg.LinAlgError("pivoting in the shifted factorisation")
-    return B, lu
-
 def _inverse_iteration(mem: Membrane, K_local, u, gamma, shift, v0, guess, max_iter: int = 25):
     """Smallest eigenpair of A = M^-1/2 (K + gamma u u^T) M^-1/2 by inverse iteration with a shift
     certified below it: A - shift is positive definite (Haynsworth inertia of the bordered matrix:
     neg(A - s) = neg(B) - 1 + [1 + gamma u^T B^-1 u > 0], B = K - s, gamma > 0), so the iteration
-    converges to the smallest eigenvalue and to no other. Returns (value, unit vector); None when the
-    shift is not certified, SLOW when it is but max_iter iterations did not converge."""
-    d = 1.0 / np.sqrt(mem.mass)
-    try:
-        B, lu = _shifted(mem, K_local, shift)
-    except (RuntimeError, np.linalg.LinAlgError):
-        return None
-    neg = int(np.count_nonzero(lu.U.diagonal() < 0.0))
-    ut = u * d
+    converges to the smallest eigenvalue and to no other. B's inertia (Sylvester) and its solves come from
+    one banded L D L^T factorisation without pivoting (compiled, O(N)). Returns (value, unit vector); None when
+    the shift is not certified, SLOW when it is but max_iter iterations did not converge."""
+    d = mem.inv_sqrt_mass
+    ab = mem.banded_upper(K_local)
+    x = np.array(v0, dtype=float)
+    status, theta = _inverse_iteration_kernel(ab, d, float(shift), np.asarray(u, dtype=float) * d, float(gamma), x,
+                                              float(guess), int(max_iter))
+    if status == 0:
+        return theta, x
+    return SLOW if status == 2 else None
+
+
+@njit(cache=True)
+def band_ldlt(ab, L, D) -> int:
+    """L D L^T of the symmetric banded matrix ab (upper storage, half bandwidth 3: entry (i, j), i <= j, at
+    ab[3 + i - j, j]) without pivoting: L[o - 1, j] = L_(j+o, j), D the pivots. Returns the number of negative
+    pivots (the matrix's negative eigenvalues, Sylvester's law of inertia), or -1 when a pivot is zero or not
+    finite (no factorisation without pivoting: the caller decides)."""
+    n = ab.shape[1]
+    neg = 0
+    for j in range(n):
+        dj = ab[3, j]
+        for k in range(max(0, j - 3), j):
+            lk = L[j - k - 1, k]
+            dj -= lk * lk * D[k]
+        if not (dj != 0.0 and np.isfinite(dj)):
+            return -1
+        D[j] = dj
+        if dj < 0.0:
+            neg += 1
+        for i in range(j + 1, min(n, j + 4)):
+            a = ab[3 + j - i, i]
+            for k in range(max(0, i - 3), j):
+                a -= L[i - k - 1, k] * L[j - k - 1, k] * D[k]
+            L[i - j - 1, j] = a / dj
+    return neg
+
+
+@njit(cache=True)
+def band_ldlt_solve(L, D, b, x) -> None:
+    """x = (L D L^T)^-1 b from :func:`band_ldlt`'s factors."""
+    n = D.size
+    for i in range(n):
+        v = b[i]
+        for k in range(max(0, i - 3), i):
+            v -= L[i - k - 1, k] * x[k]
+        x[i] = v
+    for i in range(n):
+        x[i] /= D[i]
+    for i in range(n - 1, -1, -1):
+        v = x[i]
+        for k in range(i + 1, min(n, i + 4)):
+            v -= L[k - i - 1, i] * x[k]
+        x[i] = v
+
+
+@njit(cache=True)
+def _band_matvec(ab, x, y) -> None:
+    """y = A x for the symmetric banded ab (upper storage, half bandwidth 3)."""
+    n = x.size
+    for i in range(n):
+        y[i] = ab[3, i] * x[i]
+    for o in range(1, 4):
+        for j in range(o, n):
+            a = ab[3 - o, j]  # entry (j - o, j)
+            y[j - o] += a * x[j]
+            y[j] += a * x[j - o]
+
+
+@njit(cache=True)
+def _inverse_iteration_kernel(ab, d, shift, ut, gamma, x, guess, max_iter):
+    """The compiled body of :func:`_inverse_iteration`. ab is scaled in place to M^-1/2 K M^-1/2 (d = M^-1/2);
+    x holds the start vector and receives the eigenvector. Returns (status, value): 0 converged, 1 the shift is
+    not certified (or the factorisation broke down), 2 certified but not converged."""
+    n = d.size
+    for o in range(4):
+        for j in range(3 - o, n):
+            ab[o, j] *= d[j] * d[j - 3 + o]
+    B = ab.copy()
+    for j in range(n):
+        B[3, j] -= shift
+    L = np.zeros((3, n))
+    D = np.empty(n)
+    neg = band_ldlt(B, L, D)
+    if neg < 0:
+        return 1, np.nan
+    w = np.empty(n)
+    s = 1.0
     if gamma > 0.0:
-        w = lu.solve(ut)
-        s = 1.0 + gamma * float(ut @ w)
+        band_ldlt_solve(L, D, ut, w)
+        s = 1.0 + gamma * np.dot(ut, w)
         if not np.isfinite(s) or s == 0.0:
-            return None
+            return 1, np.nan
         neg += -1 + (1 if s > 0.0 else 0)
     if neg != 0:
-        return None  # the shift is not below the smallest eigenvalue
-
-    def apply(x):
-        Ax = B @ x + shift * x
-        return Ax + (gamma * float(ut @ x)) * ut if gamma > 0.0 else Ax
-
-    def solve(x):
-        y = lu.solve(x)
-        return y - w * (gamma * float(ut @ y) / s) if gamma > 0.0 else y  # Sherman-Morrison
-
-    x = v0 / np.linalg.norm(v0)
+        return 1, np.nan  # the shift is not below the smallest eigenvalue
+    y = np.empty(n)
+    Ax = np.empty(n)
+    x /= np.linalg.norm(x)
     scale = max(abs(guess), 1.0)
     for _ in range(max_iter):
-        x = solve(x)
-        x /= np.linalg.norm(x)
-        Ax = apply(x)
-        theta = float(x @ Ax)
-        r = float(np.linalg.norm(Ax - theta * x))
+        band_ldlt_solve(L, D, x, y)
+        if gamma > 0.0:  # Sherman-Morrison
+            y -= w * (gamma * np.dot(ut, y) / s)
+        y /= np.linalg.norm(y)
+        x[:] = y
+        _band_matvec(ab, x, Ax)
+        if gamma > 0.0:
+            Ax += (gamma * np.dot(ut, x)) * ut
+        theta = np.dot(x, Ax)
+        r = np.linalg.norm(Ax - theta * x)
         # |theta - lambda_1| <= r^2 / gap: r = 1e-5 |theta| is ~1e-10 relative for gaps O(|theta|)
         if r <= 1e-5 * max(abs(theta), 1e-4 * scale):
-            return theta, x
-    return SLOW
+            return 0, theta
+    return 2, np.nan
 
 def _indicator_warm(mem: Membrane, K_local, u, gamma, warm: IndicatorWarmStart):
     """The smallest eigenvalue from the previous eigenpair: shift a margin below the previous value
@@ -230,10 +300,17 @@ def _indicator_exact(mem: Membrane, K_local, u, gamma) -> float:
     return float(mu)
 
 def _morse_index(mem: Membrane, K_local) -> int:
-    """Negative eigenvalues of the pressure-controlled Hessian K (Sylvester inertia of a banded matrix)."""
+    """Negative eigenvalues of the pressure-controlled Hessian K: Sylvester's inertia from the banded L D L^T
+    without pivoting (compiled, O(N)), trusted when every pivot is well away from zero relative to the matrix;
+    otherwise (a tiny or zero pivot: the factorisation may be inaccurate) the banded eigensolver's count."""
     ab = mem.banded_upper(K_local)
-    neg = sla.eigvals_banded(ab, lower=False, select="v", select_range=(-1e300, 0.0))
-    return int(len(neg))
+    L = np.zeros((3, mem.n))
+    D = np.empty(mem.n)
+    neg = band_ldlt(ab, L, D)
+    if neg >= 0 and np.min(np.abs(D)) > 1e-10 * np.max(np.abs(ab)):
+        return int(neg)
+    lam = sla.eigvals_banded(ab, lower=False, select="v", select_range=(-1e300, 0.0))
+    return int(len(lam))
 
 def _soft_mode(mem: Membrane, K_local, u, gamma) -> np.ndarray:
     """Eigenvector of the smallest eigenvalue of K + gamma u u^T in the metric M (used once per snap).
