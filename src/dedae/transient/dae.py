@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
 from dedae.discrete.membrane import Membrane
 from dedae.discrete.sparse import csc_scatter
@@ -64,6 +65,59 @@ class Layout:
         return np.array(idx, dtype=int)
 
 
+@njit(cache=True)
+def _jacobian_kernel(hess, vhess, p, valid, dl1, dl2, l1, l2, w, h11, h12, h22, c, cj, tail, positions, data):
+    """data[positions[k]] += value of triplet k, in the order _build_pattern lists them: the shape block
+    K = Hess F - p Hess V; d(grad_u)/d zeta_b1 = -w (h11 de1/du + h12 de2/du), d/d zeta_b2 = -w (h12 de1/du +
+    h22 de2/du); the dashpot rows' d r/d u (with a minus: the residual is zeta' - r); the zeta-zeta 2x2 blocks
+    cj + d(-r)/d zeta (r depends on zeta through e = ln l - zeta); then ``tail`` (the pressure row and column)."""
+    nc = hess.shape[0]
+    nb = h11.shape[0]
+    k = 0
+    for j in range(nc):
+        for a in range(4):
+            if valid[j, a]:
+                for b in range(4):
+                    if valid[j, b]:
+                        data[positions[k]] += hess[j, a, b] - p * vhess[j, a, b]
+                        k += 1
+    for block in range(4):  # dz1, dz2 (q rows), then -dr1, -dr2 (zeta rows), each over (branch, cell, local dof)
+        for br in range(nb):
+            cb = c[br]
+            for j in range(nc):
+                A11, A12, A22 = h11[br, j], h12[br, j], h22[br, j]
+                if block == 0:
+                    f1, f2 = -w[j] * A11, -w[j] * A12
+                elif block == 1:
+                    f1, f2 = -w[j] * A12, -w[j] * A22
+                elif block == 2:
+                    f1, f2 = -cb * (A11 - 0.5 * A12), -cb * (A12 - 0.5 * A22)
+                else:
+                    f1, f2 = -cb * (A12 - 0.5 * A11), -cb * (A22 - 0.5 * A12)
+                for a in range(4):
+                    if valid[j, a]:
+                        data[positions[k]] += f1 * dl1[j, a] / l1[j] + f2 * dl2[j, a] / l2[j]
+                        k += 1
+    for block in range(4):  # (cj + A1), B1, A2, (cj + B2) over (branch, cell)
+        for br in range(nb):
+            cb = c[br]
+            for j in range(nc):
+                A11, A12, A22 = h11[br, j], h12[br, j], h22[br, j]
+                if block == 0:
+                    v = cj + cb * (A11 - 0.5 * A12)
+                elif block == 1:
+                    v = cb * (A12 - 0.5 * A22)
+                elif block == 2:
+                    v = cb * (A12 - 0.5 * A11)
+                else:
+                    v = cj + cb * (A22 - 0.5 * A12)
+                data[positions[k]] += v
+                k += 1
+    for i in range(tail.size):
+        data[positions[k]] += tail[i]
+        k += 1
+
+
 class BalloonDAE:
     """Residual, Jacobian and consistent derivatives of the balloon DAE for one scene."""
 
@@ -77,6 +131,7 @@ class BalloonDAE:
         mat = membrane.material
         self.layout = Layout(membrane.n, mat.n_branches, membrane.grid.cells, self.fixed_air)
         self.eta = np.array([b.viscosity for b in mat.branches])[:, None]
+        self._rate_factor = 1.0 / (3.0 * self.eta[:, 0])  # d zeta/dt = (s_i - s_j / 2) / (3 eta) (paper 2.12-2.14)
         self._build_pattern()
 
     # ------------------------------------------------------------------ state helpers
@@ -171,42 +226,30 @@ class BalloonDAE:
 
     def jacobian_values(self, t, y, cj):
         """Triplet values of dF/dy + cj dF/dyp in the order of the pattern's triplets."""
+        out = np.zeros(len(self._rows))
+        self._fill(t, y, cj, out, np.arange(len(self._rows)))
+        return out
+
+    def _fill(self, t, y, cj, data, positions):
+        """Add the Jacobian's triplet values into data[positions[k]] (one compiled pass, in the pattern's order)."""
         L = self.layout
         mem = self.membrane
         ct, p = self._evaluate(t, y, hessian=True)
-        l1, l2 = ct.kin.l1, ct.kin.l2
-        w = mem.weight
-        a = ct.dl1 / l1[:, None]  # d e1 / d u
-        b = ct.dl2 / l2[:, None]  # d e2 / d u
         h11, h12, h22 = ct.resp.branch_h  # (nb, nc)
-        vals = [mem.hessian_values(ct.hess - p * ct.vhess)]
-        vm = self._vmask
-        # d(grad_u)/d zeta_b1 = -w (h11 de1/du + h12 de2/du); d/d zeta_b2 = -w (h12 de1/du + h22 de2/du)
-        dz1 = -w[None, :, None] * (h11[:, :, None] * a[None] + h12[:, :, None] * b[None])
-        dz2 = -w[None, :, None] * (h12[:, :, None] * a[None] + h22[:, :, None] * b[None])
-        vals += [dz1[vm], dz2[vm]]
-        c = 1.0 / (3.0 * self.eta)  # (nb, 1)
-        A1 = c * (h11 - 0.5 * h12)  # d r1 / d e1
-        B1 = c * (h12 - 0.5 * h22)  # d r1 / d e2
-        A2 = c * (h12 - 0.5 * h11)  # d r2 / d e1
-        B2 = c * (h22 - 0.5 * h12)  # d r2 / d e2
-        dr1 = A1[:, :, None] * a[None] + B1[:, :, None] * b[None]
-        dr2 = A2[:, :, None] * a[None] + B2[:, :, None] * b[None]
-        vals += [-dr1[vm], -dr2[vm]]
-        # r depends on zeta through e = ln l - zeta
-        vals += [(cj + A1).ravel(), B1.ravel(), A2.ravel(), (cj + B2).ravel()]
         if L.has_pressure:
             u = mem.assemble_vector(ct.vgrad)
-            gamma = self.gas.stiffness(ct.volume)
-            vals += [-u, gamma * u, [1.0]]
-        return np.concatenate(vals)
+            tail = np.concatenate([-u, self.gas.stiffness(ct.volume) * u, [1.0]])
+        else:
+            tail = np.empty(0)
+        _jacobian_kernel(ct.hess, ct.vhess, p, mem.valid, ct.dl1, ct.dl2, ct.kin.l1, ct.kin.l2, mem.weight,
+                         h11, h12, h22, self._rate_factor, float(cj), tail, positions, data)
 
     def jacobian_csc(self, t, y, cj, out=None):
-        vals = self.jacobian_values(t, y, cj)
-        data = np.bincount(self._map, weights=vals, minlength=self.nnz)
+        """The Jacobian's CSC data (the pattern of ``sparsity``), into ``out`` when given."""
+        data = np.zeros(self.nnz) if out is None else out
         if out is not None:
-            out[:] = data
-            return out
+            data[:] = 0.0
+        self._fill(t, y, cj, data, self._map)
         return data
 
     def jacobian_matrix(self, t, y, cj) -> sp.csc_matrix:
