@@ -240,6 +240,42 @@ def scaling(ns, log=print) -> list[dict]:
     return rows
 
 
+#: a first use of every compiled kernel (the response, the cell terms, the DAE's residual and Jacobian, the
+#: indicator's factorisation and the Morse index) on a small S1 state, timed in a fresh interpreter
+_START_PROBE = """
+import time
+t0 = time.perf_counter()
+from dedae.bench.work_precision import _callback_costs
+t1 = time.perf_counter()
+_callback_costs(20, repeat=1)
+from dedae.static.stability import morse_index
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def start_costs(log=print) -> dict:
+    """Cold and warm start of the compiled kernels (numba, cache=True), each in a fresh interpreter: cold with an
+    empty kernel cache (the first run after an install compiles every kernel), warm with the cache that run
+    left (later runs load the machine code). Import and first-use seconds of each."""
+    import os
+    import sys
+    import tempfile
+
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for kind in ("cold", "warm"):
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-c", _START_PROBE], env=env, capture_output=True, text=True,
+                               timeout=1800)
+            wall = time.perf_counter() - t0
+            imp, first = (float(v) for v in r.stdout.split()[-2:]) if r.returncode == 0 else (np.nan, np.nan)
+            out[kind] = {"import_s": imp, "first_use_s": first, "process_s": wall}
+            log(f"  start {kind}: import {imp:.2f} s, first use of the kernels {first:.2f} s, process {wall:.2f} s")
+    return out
+
+
 def profile(n: int, rtol: float) -> dict:
     """cProfile of one S1 run: shares of wall time in the Python callbacks, in IDA (and its wrapper), in the
     stored outputs and in the set-up (inflation, switch-on, landing)."""
@@ -306,6 +342,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         rows += work_precision(s, refs[s], s3_ladder if s == "S3" else ladder, rtols, log)
     solver_rows = solver_work_precision(refs["S1"], solver_ns, solver_rtols, log) if "S1" in scenes else []
     scale_rows = scaling(scale_ns, log)
+    start = start_costs(log)
     prof_row = profile(*prof)
     acc_rows = []
     for s in ("S1", "S2"):
@@ -327,7 +364,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         wr.writeheader()
         wr.writerows(rows + solver_rows)
-    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick)
+    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start)
     if base_lines:
         text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
     (out / "summary.md").write_text(text)
@@ -339,7 +376,7 @@ def _fmt(x, spec=".2e"):
     return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
 
 
-def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick) -> str:
+def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start=None) -> str:
     L = [f"# dedae bench ({'quick' if quick else 'full'})", ""]
     L += ["## References (Richardson in N, provenance in reference_<scene>.json)", "",
           "| scene | grids | rtol | quantity | value | est. error |", "|---|---|---|---|---|---|"]
@@ -395,15 +432,27 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
             L.append(f"| {n} | {rtol:g} | {_fmt(ws, '.2f')} | {b['wall_s']:.2f} | {d['wall_s']:.2f} | "
                      f"{_fmt(b['wall_s'] / ws, '.2f')} | {_fmt(d['wall_s'] / ws, '.2f')} | "
                      f"{_fmt(sp_['err_V'] if sp_ else None)} | {_fmt(b['err_V'])} | {_fmt(d['err_V'])} |")
-    L += ["", "## Scaling (S1, t in [0, 0.25], rtol 1e-6)", "",
+    L += ["", "## Cost of one IDA step (S1, t in [0, 0.25], rtol 1e-6; compiled kernels)", "",
+          "ms/step is the run's wall time (inflation and switch-on included) over its steps; 'in callbacks' is "
+          "(res. x residual + Jac. x Jacobian + events x event) / steps at the switch-on state; the rest is IDA, "
+          "the run loop and the set-up.", "",
           "| N | steps | res. | Jac. | events | ms/step | ratio to linear | residual ms | Jacobian ms | event ms | "
-          "event ms (exact eig.) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+          "event ms (exact eig.) | in callbacks ms/step | outside ms/step |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     b = scale_rows[0]
     for r in scale_rows:
         lin = r["ms_per_step"] / (b["ms_per_step"] * r["cells"] / b["cells"])
+        inside = (r["nfev"] * r["residual_ms"] + r["njev"] * r["jacobian_ms"]
+                  + r["nevents"] * r["event_ms"]) / max(1, r["steps"])
         L.append(f"| {r['cells']} | {r['steps']} | {r['nfev']} | {r['njev']} | {r['nevents']} | {r['ms_per_step']:.2f} | "
                  f"{lin:.2f} | {r['residual_ms']:.3f} | {r['jacobian_ms']:.3f} | {r['event_ms']:.3f} | "
-                 f"{r['event_exact_ms']:.3f} |")
+                 f"{r['event_exact_ms']:.3f} | {inside:.2f} | {r['ms_per_step'] - inside:.2f} |")
+    if start:
+        L += ["", "## Start-up of the compiled kernels (numba, cache=True; fresh interpreter each)", "",
+              "| start | import s | first use of the kernels s | whole process s |", "|---|---|---|---|"]
+        L += [f"| {k} ({'empty kernel cache: compiles' if k == 'cold' else 'cache loaded'}) | "
+              f"{_fmt(v['import_s'], '.2f')} | {_fmt(v['first_use_s'], '.2f')} | {_fmt(v['process_s'], '.2f')} |"
+              for k, v in start.items()]
     L += ["", f"## Profile (S1, N = {prof[0]}, rtol {prof[1]:g}; cProfile total {prof_row['total_s']:.2f} s)", "",
           "| part | share of wall time |", "|---|---|"]
     L += [f"| {k} | {100 * v:.1f} % |" for k, v in prof_row["shares"].items()]

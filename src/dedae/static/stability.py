@@ -175,6 +175,21 @@ def _band_matvec(ab, x, y) -> None:
 
 
 @njit(cache=True)
+def _dot(a, b) -> float:
+    acc = 0.0
+    for i in range(a.size):
+        acc += a[i] * b[i]
+    return acc
+
+
+@njit(cache=True)
+def _normalise(x) -> None:
+    f = 1.0 / np.sqrt(_dot(x, x))
+    for i in range(x.size):
+        x[i] *= f
+
+
+@njit(cache=True)
 def _inverse_iteration_kernel(ab, d, shift, ut, gamma, x, guess, max_iter):
     """The compiled body of :func:`_inverse_iteration`. ab is scaled in place to M^-1/2 K M^-1/2 (d = M^-1/2);
     x holds the start vector and receives the eigenvector. Returns (status, value): 0 converged, 1 the shift is
@@ -195,7 +210,7 @@ def _inverse_iteration_kernel(ab, d, shift, ut, gamma, x, guess, max_iter):
     s = 1.0
     if gamma > 0.0:
         band_ldlt_solve(L, D, ut, w)
-        s = 1.0 + gamma * np.dot(ut, w)
+        s = 1.0 + gamma * _dot(ut, w)
         if not np.isfinite(s) or s == 0.0:
             return 1, np.nan
         neg += -1 + (1 if s > 0.0 else 0)
@@ -203,21 +218,28 @@ def _inverse_iteration_kernel(ab, d, shift, ut, gamma, x, guess, max_iter):
         return 1, np.nan  # the shift is not below the smallest eigenvalue
     y = np.empty(n)
     Ax = np.empty(n)
-    x /= np.linalg.norm(x)
+    _normalise(x)
     scale = max(abs(guess), 1.0)
     for _ in range(max_iter):
         band_ldlt_solve(L, D, x, y)
         if gamma > 0.0:  # Sherman-Morrison
-            y -= w * (gamma * np.dot(ut, y) / s)
-        y /= np.linalg.norm(y)
-        x[:] = y
+            f = gamma * _dot(ut, y) / s
+            for i in range(n):
+                y[i] -= f * w[i]
+        _normalise(y)
+        for i in range(n):  # a loop: a slice assignment costs seconds of compilation
+            x[i] = y[i]
         _band_matvec(ab, x, Ax)
         if gamma > 0.0:
-            Ax += (gamma * np.dot(ut, x)) * ut
-        theta = np.dot(x, Ax)
-        r = np.linalg.norm(Ax - theta * x)
+            f = gamma * _dot(ut, x)
+            for i in range(n):
+                Ax[i] += f * ut[i]
+        theta = _dot(x, Ax)
+        r = 0.0
+        for i in range(n):
+            r += (Ax[i] - theta * x[i]) ** 2
         # |theta - lambda_1| <= r^2 / gap: r = 1e-5 |theta| is ~1e-10 relative for gaps O(|theta|)
-        if r <= 1e-5 * max(abs(theta), 1e-4 * scale):
+        if np.sqrt(r) <= 1e-5 * max(abs(theta), 1e-4 * scale):
             return 0, theta
     return 2, np.nan
 
