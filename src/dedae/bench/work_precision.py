@@ -225,18 +225,38 @@ def _callback_costs(n: int, repeat: int = 20) -> dict:
 
 
 def scaling(ns, log=print) -> list[dict]:
-    """Cost per IDA step on S1 before the snap (t in [0, 0.25], rtol 1e-6) and per callback, against N."""
+    """Cost per IDA step on S1 before the snap (t in [0, 0.25], rtol 1e-6) and per callback, against N.
+    ``step_ms`` is the time inside IDA's steps (Segment.advance: SUNDIALS and every callback) per step;
+    ``ms_per_step`` the whole run's wall time (inflation and switch-on included) per step."""
+    from dedae.transient.segment import Segment
+
     rows = []
     for n in ns:
         sc = replace(scene("S1", n, 1e-6), t_end=0.25, outputs=(0.0, 0.25))
-        t0 = time.perf_counter()
-        r = run_transient(sc)
-        w = time.perf_counter() - t0
+        inside = [0.0]
+        advance = Segment.advance
+
+        def timed_advance(self, _advance=advance):
+            t0 = time.perf_counter()
+            try:
+                return _advance(self)
+            finally:
+                inside[0] += time.perf_counter() - t0
+
+        Segment.advance = timed_advance
+        try:
+            t0 = time.perf_counter()
+            r = run_transient(sc)
+            w = time.perf_counter() - t0
+        finally:
+            Segment.advance = advance
         cb = _callback_costs(n, repeat=max(3, 2000 // n))
+        steps = max(1, r.solver.steps)
         rows.append({"cells": n, "steps": r.solver.steps, "nfev": r.solver.residual_evals,
                      "njev": r.solver.jacobian_evals, "nevents": r.solver.extra.get("event_evals", 0),
-                     "wall_s": w, "ms_per_step": 1e3 * w / max(1, r.solver.steps), **cb})
-        log(f"  scaling N={n}: {rows[-1]['ms_per_step']:.2f} ms/step")
+                     "wall_s": w, "ms_per_step": 1e3 * w / steps, "step_ms": 1e3 * inside[0] / steps, **cb})
+        log(f"  scaling N={n}: {rows[-1]['step_ms']:.2f} ms per IDA step ({rows[-1]['ms_per_step']:.2f} ms/step "
+            "with the set-up)")
     return rows
 
 
@@ -433,20 +453,21 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
                      f"{_fmt(b['wall_s'] / ws, '.2f')} | {_fmt(d['wall_s'] / ws, '.2f')} | "
                      f"{_fmt(sp_['err_V'] if sp_ else None)} | {_fmt(b['err_V'])} | {_fmt(d['err_V'])} |")
     L += ["", "## Cost of one IDA step (S1, t in [0, 0.25], rtol 1e-6; compiled kernels)", "",
-          "ms/step is the run's wall time (inflation and switch-on included) over its steps; 'in callbacks' is "
-          "(res. x residual + Jac. x Jacobian + events x event) / steps at the switch-on state; the rest is IDA, "
-          "the run loop and the set-up.", "",
-          "| N | steps | res. | Jac. | events | ms/step | ratio to linear | residual ms | Jacobian ms | event ms | "
-          "event ms (exact eig.) | in callbacks ms/step | outside ms/step |",
-          "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "ms/IDA step: time inside IDA's steps (SUNDIALS and every callback) per step; 'in callbacks' is "
+          "(res. x residual + Jac. x Jacobian + events x event) / steps, from the callbacks timed alone at the "
+          "switch-on state; 'outside' the rest of a step (SUNDIALS, the linear solves, the callbacks' Python "
+          "wrappers); ms/step with set-up divides the run's whole wall time (inflation and switch-on included).", "",
+          "| N | steps | res. | Jac. | events | ms/IDA step | ratio to linear | residual ms | Jacobian ms | event ms | "
+          "event ms (exact eig.) | in callbacks ms/step | outside ms/step | ms/step with set-up |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     b = scale_rows[0]
     for r in scale_rows:
-        lin = r["ms_per_step"] / (b["ms_per_step"] * r["cells"] / b["cells"])
+        lin = r["step_ms"] / (b["step_ms"] * r["cells"] / b["cells"])
         inside = (r["nfev"] * r["residual_ms"] + r["njev"] * r["jacobian_ms"]
                   + r["nevents"] * r["event_ms"]) / max(1, r["steps"])
-        L.append(f"| {r['cells']} | {r['steps']} | {r['nfev']} | {r['njev']} | {r['nevents']} | {r['ms_per_step']:.2f} | "
+        L.append(f"| {r['cells']} | {r['steps']} | {r['nfev']} | {r['njev']} | {r['nevents']} | {r['step_ms']:.2f} | "
                  f"{lin:.2f} | {r['residual_ms']:.3f} | {r['jacobian_ms']:.3f} | {r['event_ms']:.3f} | "
-                 f"{r['event_exact_ms']:.3f} | {inside:.2f} | {r['ms_per_step'] - inside:.2f} |")
+                 f"{r['event_exact_ms']:.3f} | {inside:.2f} | {r['step_ms'] - inside:.2f} | {r['ms_per_step']:.2f} |")
     if start:
         L += ["", "## Start-up of the compiled kernels (numba, cache=True; fresh interpreter each)", "",
               "| start | import s | first use of the kernels s | whole process s |", "|---|---|---|---|"]
