@@ -195,6 +195,7 @@ class Membrane:
         self._band_pos = np.where(upper, (3 + self.h_rows - self.h_cols) * self.n + self.h_cols, 4 * self.n)
         self.mass = grid.node_mass
         self.inv_sqrt_mass = 1.0 / np.sqrt(self.mass)  # M^-1/2: the indicator's scaling
+        self._csc_buffer = None  # scaled_csc's pattern, built on first use
         # CSC pattern of the bordered (n+1) x (n+1) Newton matrix [[K, c], [r^T, d]] with its scatter map
         n = self.n
         b_rows = np.concatenate([self.h_rows, np.arange(n), np.full(n, n), [n]])
@@ -293,6 +294,23 @@ class Membrane:
         vals = np.concatenate([self.hessian_values(local), column, row, [corner]])
         data = np.bincount(self._bord_map, weights=vals, minlength=self._bord_nnz)
         return sp.csc_matrix((data, self._bord_indices, self._bord_indptr), shape=(self.n + 1, self.n + 1))
+
+    def scaled_csc(self, local: np.ndarray, shift: float) -> sp.csc_matrix:
+        """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).
+
+        Kept for callers outside the indicator (which now factors the banded form, static.stability.band_ldlt);
+        the CSC pattern is built on the first call. One cached matrix filled in place: valid until the next call."""
+        if self._csc_buffer is None:
+            pat, csc_map, position = csc_scatter(self.h_rows, self.h_cols, (self.n, self.n))
+            self._csc_map, self._csc_nnz = csc_map, pat.nnz
+            self._csc_diag = position(np.arange(self.n), np.arange(self.n))
+            self._csc_scale = self.inv_sqrt_mass[self.h_rows] * self.inv_sqrt_mass[self.h_cols]
+            self._csc_buffer = pat.copy()
+        data = np.bincount(self._csc_map, weights=self.hessian_values(local) * self._csc_scale,
+                           minlength=self._csc_nnz)
+        data[self._csc_diag] -= shift
+        self._csc_buffer.data[:] = data
+        return self._csc_buffer
 
     def banded_upper(self, local: np.ndarray) -> np.ndarray:
         """Symmetric banded storage (upper form, u = 3) for scipy.linalg's *_banded routines."""

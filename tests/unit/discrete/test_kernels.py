@@ -98,3 +98,18 @@ def test_band_ldlt_inertia_and_solve_match_dense_algebra(seed, shift):
 def test_band_ldlt_reports_a_zero_pivot():
     A = np.diag([1.0, 0.0, 2.0, 3.0])
     assert band_ldlt(_banded(A), np.zeros((3, 4)), np.empty(4)) == -1
+
+
+def test_scaled_csc_is_the_mass_scaled_shifted_hessian():
+    """The compatibility path (CSC of M^-1/2 H M^-1/2 - shift I, pattern built on first use) matches the dense form."""
+    from dedae.discrete.grid import Grid
+    from dedae.discrete.membrane import Membrane
+    from dedae.model.material import Material
+
+    grid = Grid.graded(10)
+    mem = Membrane(grid, Material.paper(1.0))
+    ct = mem.cell_terms(grid.cap(0.7))
+    d = mem.inv_sqrt_mass
+    dense = mem.sparse(ct.hess).toarray() * d[:, None] * d[None, :]
+    for shift in (0.3, -1.0):
+        assert np.allclose(mem.scaled_csc(ct.hess, shift).toarray(), dense - shift * np.eye(mem.n), rtol=0, atol=1e-12)
