@@ -260,6 +260,31 @@ def scaling(ns, log=print) -> list[dict]:
     return rows
 
 
+#: paper fig. 12's ramp K = 0.5, Vc = 525 to phi = 0.2 at its shipped numerics (configs/fig12_ramp_K05_vc525.yaml):
+#: the approach to slack
+SLACK_RAMP = {"name": "fig12_ramp_K05_vc525", "analysis": "transient", "material": {"k": 0.5, "jlim": 270},
+              "air": {"control": "fixed", "p0": 1.9, "chamber_volume": 525},
+              "voltage": {"program": "ramp", "rate": 0.5, "phi_end": 0.2}, "time": {"t_end": 0.4, "outputs": 101},
+              "numerics": {"cells": 80}}
+
+
+def slack_approach(log=print) -> dict:
+    """The fig. 12 ramp K = 0.5, Vc = 525 at its shipped numerics: IDA steps, Jacobians and wall time to its end
+    (slack), where it ends and its critical voltage (the reference's steepest growth: phi = 0.10859)."""
+    sc = scene_from(load_config(SLACK_RAMP))
+    t0 = time.perf_counter()
+    r = run_transient(sc)
+    wall = time.perf_counter() - t0
+    last = r.events[-1] if r.events else None
+    out = {"status": r.status, "steps": r.solver.steps, "njev": r.solver.jacobian_evals, "wall_s": wall,
+           "end_phi": float(last.phi) if last is not None else float("nan"),
+           "end_kind": last.kind if last is not None else "-",
+           "crit_phi": float((r.critical or {}).get("phi", float("nan")))}
+    log(f"  slack approach: {out['steps']} steps, {out['njev']} Jacobians, {wall:.1f} s, {out['end_kind']} at "
+        f"phi = {out['end_phi']:.6f}")
+    return out
+
+
 #: a first use of every compiled kernel (the response, the cell terms, the DAE's residual and Jacobian, the
 #: indicator's factorisation and the Morse index) on a small S1 state, timed in a fresh interpreter
 _START_PROBE = """
@@ -363,6 +388,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     solver_rows = solver_work_precision(refs["S1"], solver_ns, solver_rtols, log) if "S1" in scenes else []
     scale_rows = scaling(scale_ns, log)
     start = start_costs(log)
+    slack = None if quick else slack_approach(log)
     prof_row = profile(*prof)
     acc_rows = []
     for s in ("S1", "S2"):
@@ -384,7 +410,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         wr.writeheader()
         wr.writerows(rows + solver_rows)
-    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start)
+    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start, slack)
     if base_lines:
         text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
     (out / "summary.md").write_text(text)
@@ -396,7 +422,8 @@ def _fmt(x, spec=".2e"):
     return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
 
 
-def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start=None) -> str:
+def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start=None,
+             slack=None) -> str:
     L = [f"# dedae bench ({'quick' if quick else 'full'})", ""]
     L += ["## References (Richardson in N, provenance in reference_<scene>.json)", "",
           "| scene | grids | rtol | quantity | value | est. error |", "|---|---|---|---|---|---|"]
@@ -474,6 +501,12 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
         L += [f"| {k} ({'empty kernel cache: compiles' if k == 'cold' else 'cache loaded'}) | "
               f"{_fmt(v['import_s'], '.2f')} | {_fmt(v['first_use_s'], '.2f')} | {_fmt(v['process_s'], '.2f')} |"
               for k, v in start.items()]
+    if slack:
+        L += ["", "## The approach to slack (fig. 12 ramp K = 0.5, Vc = 525, to phi = 0.2, 80 cells, rtol 1e-6)", "",
+              "| IDA steps | Jacobians | wall s | status | ends at phi | critical phi (reference 0.10859) |",
+              "|---|---|---|---|---|---|",
+              f"| {slack['steps']} | {slack['njev']} | {slack['wall_s']:.1f} | {slack['status'].split(' (')[0]} | "
+              f"{slack['end_phi']:.6f} | {slack['crit_phi']:.6f} |"]
     L += ["", f"## Profile (S1, N = {prof[0]}, rtol {prof[1]:g}; cProfile total {prof_row['total_s']:.2f} s)", "",
           "| part | share of wall time |", "|---|---|"]
     L += [f"| {k} | {100 * v:.1f} % |" for k, v in prof_row["shares"].items()]
