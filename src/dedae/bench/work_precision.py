@@ -225,19 +225,100 @@ def _callback_costs(n: int, repeat: int = 20) -> dict:
 
 
 def scaling(ns, log=print) -> list[dict]:
-    """Cost per IDA step on S1 before the snap (t in [0, 0.25], rtol 1e-6) and per callback, against N."""
+    """Cost per IDA step on S1 before the snap (t in [0, 0.25], rtol 1e-6) and per callback, against N.
+    ``step_ms`` is the time inside IDA's steps (Segment.advance: SUNDIALS and every callback) per step;
+    ``ms_per_step`` the whole run's wall time (inflation and switch-on included) per step."""
+    from dedae.transient.segment import Segment
+
     rows = []
     for n in ns:
         sc = replace(scene("S1", n, 1e-6), t_end=0.25, outputs=(0.0, 0.25))
-        t0 = time.perf_counter()
-        r = run_transient(sc)
-        w = time.perf_counter() - t0
+        inside = [0.0]
+        advance = Segment.advance
+
+        def timed_advance(self, _advance=advance):
+            t0 = time.perf_counter()
+            try:
+                return _advance(self)
+            finally:
+                inside[0] += time.perf_counter() - t0
+
+        Segment.advance = timed_advance
+        try:
+            t0 = time.perf_counter()
+            r = run_transient(sc)
+            w = time.perf_counter() - t0
+        finally:
+            Segment.advance = advance
         cb = _callback_costs(n, repeat=max(3, 2000 // n))
+        steps = max(1, r.solver.steps)
         rows.append({"cells": n, "steps": r.solver.steps, "nfev": r.solver.residual_evals,
                      "njev": r.solver.jacobian_evals, "nevents": r.solver.extra.get("event_evals", 0),
-                     "wall_s": w, "ms_per_step": 1e3 * w / max(1, r.solver.steps), **cb})
-        log(f"  scaling N={n}: {rows[-1]['ms_per_step']:.2f} ms/step")
+                     "wall_s": w, "ms_per_step": 1e3 * w / steps, "step_ms": 1e3 * inside[0] / steps, **cb})
+        log(f"  scaling N={n}: {rows[-1]['step_ms']:.2f} ms per IDA step ({rows[-1]['ms_per_step']:.2f} ms/step "
+            "with the set-up)")
     return rows
+
+
+#: paper fig. 12's ramp K = 0.5, Vc = 525 to phi = 0.2 at its shipped numerics (configs/fig12_ramp_K05_vc525.yaml):
+#: the approach to slack
+SLACK_RAMP = {"name": "fig12_ramp_K05_vc525", "analysis": "transient", "material": {"k": 0.5, "jlim": 270},
+              "air": {"control": "fixed", "p0": 1.9, "chamber_volume": 525},
+              "voltage": {"program": "ramp", "rate": 0.5, "phi_end": 0.2}, "time": {"t_end": 0.4, "outputs": 101},
+              "numerics": {"cells": 80}}
+
+
+def slack_approach(log=print) -> dict:
+    """The fig. 12 ramp K = 0.5, Vc = 525 at its shipped numerics: IDA steps, Jacobians and wall time to its end
+    (slack), where it ends and its critical voltage (the reference's steepest growth: phi = 0.10859)."""
+    sc = scene_from(load_config(SLACK_RAMP))
+    t0 = time.perf_counter()
+    r = run_transient(sc)
+    wall = time.perf_counter() - t0
+    last = r.events[-1] if r.events else None
+    out = {"status": r.status, "steps": r.solver.steps, "njev": r.solver.jacobian_evals, "wall_s": wall,
+           "end_phi": float(last.phi) if last is not None else float("nan"),
+           "end_kind": last.kind if last is not None else "-",
+           "crit_phi": float((r.critical or {}).get("phi", float("nan")))}
+    log(f"  slack approach: {out['steps']} steps, {out['njev']} Jacobians, {wall:.1f} s, {out['end_kind']} at "
+        f"phi = {out['end_phi']:.6f}")
+    return out
+
+
+#: a first use of every compiled kernel (the response, the cell terms, the DAE's residual and Jacobian, the
+#: indicator's factorisation and the Morse index) on a small S1 state, timed in a fresh interpreter
+_START_PROBE = """
+import time
+t0 = time.perf_counter()
+from dedae.bench.work_precision import _callback_costs
+t1 = time.perf_counter()
+_callback_costs(20, repeat=1)
+from dedae.static.stability import morse_index
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def start_costs(log=print) -> dict:
+    """Cold and warm start of the compiled kernels (numba, cache=True), each in a fresh interpreter: cold with an
+    empty kernel cache (the first run after an install compiles every kernel), warm with the cache that run
+    left (later runs load the machine code). Import and first-use seconds of each."""
+    import os
+    import sys
+    import tempfile
+
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for kind in ("cold", "warm"):
+            t0 = time.perf_counter()
+            r = subprocess.run([sys.executable, "-c", _START_PROBE], env=env, capture_output=True, text=True,
+                               timeout=1800)
+            wall = time.perf_counter() - t0
+            imp, first = (float(v) for v in r.stdout.split()[-2:]) if r.returncode == 0 else (np.nan, np.nan)
+            out[kind] = {"import_s": imp, "first_use_s": first, "process_s": wall}
+            log(f"  start {kind}: import {imp:.2f} s, first use of the kernels {first:.2f} s, process {wall:.2f} s")
+    return out
 
 
 def profile(n: int, rtol: float) -> dict:
@@ -306,6 +387,8 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         rows += work_precision(s, refs[s], s3_ladder if s == "S3" else ladder, rtols, log)
     solver_rows = solver_work_precision(refs["S1"], solver_ns, solver_rtols, log) if "S1" in scenes else []
     scale_rows = scaling(scale_ns, log)
+    start = start_costs(log)
+    slack = None if quick else slack_approach(log)
     prof_row = profile(*prof)
     acc_rows = []
     for s in ("S1", "S2"):
@@ -327,7 +410,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         wr.writeheader()
         wr.writerows(rows + solver_rows)
-    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick)
+    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start, slack)
     if base_lines:
         text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
     (out / "summary.md").write_text(text)
@@ -339,7 +422,8 @@ def _fmt(x, spec=".2e"):
     return "-" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, spec)
 
 
-def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick) -> str:
+def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start=None,
+             slack=None) -> str:
     L = [f"# dedae bench ({'quick' if quick else 'full'})", ""]
     L += ["## References (Richardson in N, provenance in reference_<scene>.json)", "",
           "| scene | grids | rtol | quantity | value | est. error |", "|---|---|---|---|---|---|"]
@@ -395,15 +479,34 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
             L.append(f"| {n} | {rtol:g} | {_fmt(ws, '.2f')} | {b['wall_s']:.2f} | {d['wall_s']:.2f} | "
                      f"{_fmt(b['wall_s'] / ws, '.2f')} | {_fmt(d['wall_s'] / ws, '.2f')} | "
                      f"{_fmt(sp_['err_V'] if sp_ else None)} | {_fmt(b['err_V'])} | {_fmt(d['err_V'])} |")
-    L += ["", "## Scaling (S1, t in [0, 0.25], rtol 1e-6)", "",
-          "| N | steps | res. | Jac. | events | ms/step | ratio to linear | residual ms | Jacobian ms | event ms | "
-          "event ms (exact eig.) |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    L += ["", "## Cost of one IDA step (S1, t in [0, 0.25], rtol 1e-6; compiled kernels)", "",
+          "ms/IDA step: time inside IDA's steps (SUNDIALS and every callback) per step; 'in callbacks' is "
+          "(res. x residual + Jac. x Jacobian + events x event) / steps, from the callbacks timed alone at the "
+          "switch-on state; 'outside' the rest of a step (SUNDIALS, the linear solves, the callbacks' Python "
+          "wrappers); ms/step with set-up divides the run's whole wall time (inflation and switch-on included).", "",
+          "| N | steps | res. | Jac. | events | ms/IDA step | ratio to linear | residual ms | Jacobian ms | event ms | "
+          "event ms (exact eig.) | in callbacks ms/step | outside ms/step | ms/step with set-up |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     b = scale_rows[0]
     for r in scale_rows:
-        lin = r["ms_per_step"] / (b["ms_per_step"] * r["cells"] / b["cells"])
-        L.append(f"| {r['cells']} | {r['steps']} | {r['nfev']} | {r['njev']} | {r['nevents']} | {r['ms_per_step']:.2f} | "
+        lin = r["step_ms"] / (b["step_ms"] * r["cells"] / b["cells"])
+        inside = (r["nfev"] * r["residual_ms"] + r["njev"] * r["jacobian_ms"]
+                  + r["nevents"] * r["event_ms"]) / max(1, r["steps"])
+        L.append(f"| {r['cells']} | {r['steps']} | {r['nfev']} | {r['njev']} | {r['nevents']} | {r['step_ms']:.2f} | "
                  f"{lin:.2f} | {r['residual_ms']:.3f} | {r['jacobian_ms']:.3f} | {r['event_ms']:.3f} | "
-                 f"{r['event_exact_ms']:.3f} |")
+                 f"{r['event_exact_ms']:.3f} | {inside:.2f} | {r['step_ms'] - inside:.2f} | {r['ms_per_step']:.2f} |")
+    if start:
+        L += ["", "## Start-up of the compiled kernels (numba, cache=True; fresh interpreter each)", "",
+              "| start | import s | first use of the kernels s | whole process s |", "|---|---|---|---|"]
+        L += [f"| {k} ({'empty kernel cache: compiles' if k == 'cold' else 'cache loaded'}) | "
+              f"{_fmt(v['import_s'], '.2f')} | {_fmt(v['first_use_s'], '.2f')} | {_fmt(v['process_s'], '.2f')} |"
+              for k, v in start.items()]
+    if slack:
+        L += ["", "## The approach to slack (fig. 12 ramp K = 0.5, Vc = 525, to phi = 0.2, 80 cells, rtol 1e-6)", "",
+              "| IDA steps | Jacobians | wall s | status | ends at phi | critical phi (reference 0.10859) |",
+              "|---|---|---|---|---|---|",
+              f"| {slack['steps']} | {slack['njev']} | {slack['wall_s']:.1f} | {slack['status'].split(' (')[0]} | "
+              f"{slack['end_phi']:.6f} | {slack['crit_phi']:.6f} |"]
     L += ["", f"## Profile (S1, N = {prof[0]}, rtol {prof[1]:g}; cProfile total {prof_row['total_s']:.2f} s)", "",
           "| part | share of wall time |", "|---|---|"]
     L += [f"| {k} | {100 * v:.1f} % |" for k, v in prof_row["shares"].items()]
