@@ -110,6 +110,14 @@ class TransientRun:
         t = s.t if t is None else t
         return self.rec.store(t, s.q, s.z1, s.z2, s.p, self.voltage(t) if phi is None else phi)
 
+    def store_equilibrium(self) -> int:
+        """Store the state at the current instant re-solved at its dashpot states: at an event root IDA returns
+        its interpolant, whose shape and p are off the equilibrium and the gas line (as for the outputs)."""
+        s = self.state
+        phi = self.voltage(s.t)
+        q = polish(EquilibriumProblem(self.mem, self.gas, phi, s.z1, s.z2), s.q)
+        return self.rec.store(s.t, q, s.z1, s.z2, float(self.gas.pressure(self.mem.volume(q))), phi)
+
     # ------------------------------------------------------------------------------------------- steps
     def switch_on(self) -> Result | None:
         """The voltage phi(0+) applied at frozen dashpots (continuation with jumps), and the first output."""
@@ -250,7 +258,7 @@ class TransientRun:
                 self.store()
                 return self.end(spec.stop_status)
         if recorded and not (rec.t and rec.t[-1] == s.t):  # once per instant, not twice with an output
-            self.store()
+            self.store_equilibrium()
         return None
 
     def on_failure(self, step: Step) -> Result:
