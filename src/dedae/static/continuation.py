@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse.linalg as spla
+from scipy.optimize import brentq
 
 from dedae.discrete.membrane import Membrane
 from dedae.model.loading import Pressure
@@ -23,78 +24,217 @@ from dedae.static.problem import EquilibriumProblem
 from dedae.static.stability import equilibrium_state
 
 
+@dataclass(frozen=True)
+class CurveFold:
+    """A pressure fold of a traced p-V curve: where the p-component of the arclength tangent changes sign
+    (dp/ds = 0), located by root finding on the arclength to ~1e-12 of the step. ``maximum`` is True for a
+    pressure maximum; ``morse_before``/``morse_after`` are the Morse indices of K just before and after it
+    along the direction of tracing; ``q`` its shape."""
+
+    V: float
+    p: float
+    phi: float
+    pole_stretch: float
+    maximum: bool
+    morse_before: int
+    morse_after: int
+    q: np.ndarray
+
+    def as_row(self) -> dict:
+        """The fold as event data (no shape)."""
+        return {"V": self.V, "p": self.p, "pole_stretch": self.pole_stretch,
+                "extremum": "maximum" if self.maximum else "minimum",
+                "morse_index_before": int(self.morse_before), "morse_index_after": int(self.morse_after)}
+
+
 @dataclass
 class CurvePoints:
-    """Points of a traced curve; ``states`` keeps each point's shape unknowns."""
+    """Points of a traced curve, in tracing order: ``rows`` (state dicts), ``states`` (shape unknowns),
+    ``tangents`` (unit arclength tangents in (q, p), weighted norm), ``s`` (arclength of each point from the
+    first), the pressure ``folds`` between them (``fold_after[k]``: index of the point before fold k)."""
 
     rows: list = field(default_factory=list)
     states: list = field(default_factory=list)
+    tangents: list = field(default_factory=list)
+    s: list = field(default_factory=list)
+    folds: list = field(default_factory=list)
+    fold_after: list = field(default_factory=list)
     stop_reason: str = ""
 
     def column(self, key):
         return np.array([r[key] for r in self.rows])
 
 
-def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int = 1, ds: float = 0.05,
-                   ds_max: float = 0.25, p_max: float = 3.0, V_max: float = 150.0, V_min: float = 0.05,
-                   lock_max: float = 0.97, max_points: int = 2000, zeta1=None, zeta2=None,
-                   stop_on_slack: bool = True) -> CurvePoints:
-    """Pseudo-arclength continuation of grad F(q) - p grad V(q) = 0 in (q, p) at fixed phi (Keller).
+class _Arc:
+    """The pseudo-arclength machinery of one curve at fixed phi: tangents and the corrector (Keller)."""
 
-    Norm: RMS over the shape unknowns plus p. Steps adapt to Newton's iteration count. Stops at V_max,
-    p_max, V_min, the lock fraction, a slack state (sigma1 <= 0) or after max_points."""
-    n = membrane.n
-    wq = 1.0 / n
-    out = CurvePoints()
-    prob = EquilibriumProblem(membrane, Pressure(p0), phi, zeta1, zeta2)
-    q = newton(prob, q0)
-    p = p0
+    def __init__(self, membrane: Membrane, phi: float, p0: float, zeta1=None, zeta2=None):
+        self.n = membrane.n
+        self.wq = 1.0 / membrane.n  # RMS over the shape unknowns plus p
+        self.prob = EquilibriumProblem(membrane, Pressure(p0), phi, zeta1, zeta2)
 
-    def terms(q, p):
-        prob.gas = Pressure(p)
-        return prob.terms(q)
+    def terms(self, q, p):
+        self.prob.gas = Pressure(p)
+        return self.prob.terms(q)
 
-    def tangent(T, t_prev):
-        """The unit tangent of the curve at a point: [[K, -u], [w t_prev_q^T, t_prev_p]] t = e_n, normalised."""
+    def norm(self, dq, dp):
+        return np.sqrt(self.wq * dq @ dq + dp ** 2)
+
+    def tangent(self, q, p, t_prev):
+        """The unit tangent at (q, p), oriented along t_prev: [[K, -u], [w t_prev_q^T, t_prev_p]] t = e_n."""
+        n = self.n
         rhs = np.zeros(n + 1)
         rhs[n] = 1.0
-        t = spla.spsolve(prob.bordered(T, last_row=wq * t_prev[:n], corner=t_prev[n]), rhs)
-        return t / np.sqrt(wq * t[:n] @ t[:n] + t[n] ** 2)
+        T = self.terms(q, p)
+        t = spla.spsolve(self.prob.bordered(T, last_row=self.wq * t_prev[:n], corner=t_prev[n]), rhs)
+        return t / self.norm(t[:n], t[n])
 
-    def record(q, p):
-        prob.gas = Pressure(p)
-        st = equilibrium_state(prob, q)
+    def point(self, q, p, t, ds, tol=1e-8):
+        """The curve point at pseudo-arclength ds from (q, p) along t: tangent predictor, Newton corrector."""
+        n = self.n
+        return bordered_newton(self.prob, q + ds * t[:n], arclength_constraint(q, p, t, ds, self.wq),
+                               p + ds * t[n], tol=tol, max_iter=12, step_tol=1e-11, step_norm=self.norm,
+                               check_first=False, halve=False, final_factor=None)
+
+    def state(self, q, p):
+        self.prob.gas = Pressure(p)
+        return equilibrium_state(self.prob, q)
+
+
+_STEP_FAILURES = (NoConvergence, InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError)
+
+
+def _locate_on_step(arc: _Arc, q, p, t, ds, g, g0, g1, xtol):
+    """The root s* in (0, ds) of g(point(s)) (g0, g1 its values at the ends, of opposite signs) by Brent on
+    the arclength; returns (s*, q, p) of the point there."""
+    cache = {}
+
+    def f(s):
+        if s <= 0.0:
+            return g0
+        if s >= ds:
+            return g1
+        sol = arc.point(q, p, t, s, tol=1e-10)
+        cache[s] = sol
+        return g(sol, s)
+
+    s_star = brentq(f, 0.0, ds, xtol=xtol, rtol=4 * np.finfo(float).eps, maxiter=100)
+    sol = cache.get(s_star) or arc.point(q, p, t, s_star, tol=1e-10)
+    return s_star, sol.q, sol.p
+
+
+def _low_end(arc: _Arc, out: CurvePoints, q, p, t, s_total, p_min: float, stop_on_slack: bool) -> None:
+    """Continue the curve from (q, p) down to exactly p_min in geometric pressure steps (natural
+    continuation): towards the flat state the arclength corrector meets the singular flat membrane, while
+    the pressure-controlled Newton from the Foeppl-Hencky scaling of the previous state (pole height ~ p^(1/3),
+    docs/numerics.md) converges. Appends the points and sets the stop reason."""
+    n = arc.n
+    grid = arc.prob.membrane.grid
+    while p > p_min:
+        p_next = max(p_min, 0.5 * p)
+        r = (p_next / p) ** (1.0 / 3.0)
+        x, z = grid.split(q)
+        # the small-deflection shape scales with p^(1/3) in height and p^(2/3) in radial displacement
+        guess = grid.join(grid.nodes + (x - grid.nodes) * r * r, z * r)
+        try:
+            q_next = newton(arc.prob.at(gas=Pressure(p_next)), guess)
+        except _STEP_FAILURES:
+            out.stop_reason = f"low end: no equilibrium found at p = {p_next:.3g}"
+            return
+        t = arc.tangent(q_next, p_next, t)
+        s_total += float(arc.norm(q_next - q, p_next - p))
+        q, p = q_next, p_next
+        st = arc.state(q, p)
         out.rows.append(st)
         out.states.append(q.copy())
-        return st
+        out.tangents.append(t.copy())
+        out.s.append(s_total)
+        if stop_on_slack and st["slack"]:
+            out.stop_reason = "slack (sigma1 <= 0)"
+            return
+    out.stop_reason = f"p = {p_min:g} reached"
 
-    def arc_norm(dq, dp):
-        return np.sqrt(wq * dq @ dq + dp ** 2)
 
-    st = record(q, p)
-    t = tangent(terms(q, p), np.concatenate([np.zeros(n), [float(direction)]]))
+def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int = 1, ds: float = 0.05,
+                   ds_max: float = 0.25, p_max: float = 3.0, V_max: float = 150.0, V_min: float = 0.0,
+                   lock_max: float = 0.97, max_points: int = 20000, zeta1=None, zeta2=None,
+                   stop_on_slack: bool = True, p_min: float = 0.0, turn_max: float = 0.1,
+                   p_defect: float = 1e-5) -> CurvePoints:
+    """Pseudo-arclength continuation of grad F(q) - p grad V(q) = 0 in (q, p) at fixed phi (Keller), with its
+    pressure folds located exactly.
+
+    Norm: RMS over the shape unknowns plus p. A step is accepted only if (a) the unit tangent turns by at most
+    ``turn_max`` radians over it and (b) the trapezoidal defect of p, |dp - ds (t_p0 + t_p1) / 2|, is at most
+    ``p_defect`` (p is the integral of t_p along the arc, so the defect is the part of p's variation that the end
+    tangents do not explain: a fold pair hidden inside the step shows there as a defect of the size of the
+    pair's pressure excursion, and is then resolved by smaller steps; docs/numerics.md). A fold is where t_p
+    changes sign between two accepted points; it is located by Brent's method on the arclength of that step.
+    Stops at V_max, p_max, V_min, p_min (the last point then lies exactly at p_min), the lock fraction, a slack
+    state (sigma1 <= 0) or after max_points."""
+    arc = _Arc(membrane, phi, p0, zeta1, zeta2)
+    n = arc.n
+    out = CurvePoints()
+    q = newton(arc.prob.at(gas=Pressure(p0)), q0)
+    p = p0
+    t = arc.tangent(q, p, np.concatenate([np.zeros(n), [float(direction)]]))
     if t[n] * direction < 0:
         t = -t
+    st = arc.state(q, p)
+    s_total = 0.0
+
+    def append(q, p, t, st, s):
+        out.rows.append(st)
+        out.states.append(q.copy())
+        out.tangents.append(t.copy())
+        out.s.append(s)
+
+    append(q, p, t, st, 0.0)
+    ds_min = 1e-9
     while len(out.rows) < max_points:
-        ok = False
-        for _ in range(25):
+        accepted = None
+        while ds >= ds_min:
             try:
-                # corrector: Newton on (force balance, arclength condition) from the tangent predictor
-                sol = bordered_newton(prob, q + ds * t[:n], arclength_constraint(q, p, t, ds, wq), p + ds * t[n],
-                                      tol=1e-8, max_iter=12, step_tol=1e-11, step_norm=arc_norm,
-                                      check_first=False, halve=False, final_factor=None)
-                ok = True
-                break
-            except (NoConvergence, InadmissibleState, RuntimeError, ValueError):
+                sol = arc.point(q, p, t, ds)
+                t_new = arc.tangent(sol.q, sol.p, t)
+            except _STEP_FAILURES:
                 ds *= 0.5
-                if ds < 1e-7:
-                    break
-        if not ok:
+                continue
+            turn = float(np.arccos(np.clip(arc.wq * t[:n] @ t_new[:n] + t[n] * t_new[n], -1.0, 1.0)))
+            defect = abs((sol.p - p) - 0.5 * ds * (t[n] + t_new[n]))
+            if turn > turn_max or defect > p_defect:
+                # the step's error estimates are O(ds^2) (turn) and O(ds^3) (defect): shrink to meet both
+                ratio = max(turn / turn_max, (defect / p_defect) ** (1.0 / 3.0))
+                ds *= max(0.1, min(0.5, 0.8 / ratio))
+                continue
+            accepted = (sol, t_new, turn, defect)
+            break
+        if accepted is None:
+            if p_min > 0 and direction < 0 and p < 0.01:
+                _low_end(arc, out, q, p, t, s_total, p_min, stop_on_slack)
+                return out
             out.stop_reason = "continuation step too small"
             return out
-        q, p, it = sol.q, sol.p, sol.iterations
-        t = tangent(terms(q, p), t)
-        st = record(q, p)
+        sol, t_new, turn, defect = accepted
+        q_new, p_new = sol.q, sol.p
+        st_new = arc.state(q_new, p_new)
+        if t[n] * t_new[n] < 0:
+            # a pressure fold inside the step: dp/ds = 0 on it, to ~1e-12 of the step
+            xtol = 1e-12 * max(ds, 1e-3)
+            s_f, q_f, p_f = _locate_on_step(arc, q, p, t, ds, lambda sol_, s_: arc.tangent(sol_.q, sol_.p, t)[n],
+                                            t[n], t_new[n], xtol)
+            st_f = arc.state(q_f, p_f)
+            out.folds.append(CurveFold(V=st_f["V"], p=float(p_f), phi=phi, pole_stretch=st_f["pole_stretch"],
+                                       maximum=bool(t[n] > 0),  # p rose into it along the trace
+                                       morse_before=int(st["morse_index"]), morse_after=int(st_new["morse_index"]),
+                                       q=q_f.copy()))
+            out.fold_after.append(len(out.rows) - 1)
+        if p_min > 0 and p_new < p_min:
+            _low_end(arc, out, q, p, t, s_total, p_min, stop_on_slack)
+            return out
+        s_total += ds
+        q, p, t, st = q_new, p_new, t_new, st_new
+        append(q, p, t, st, s_total)
+        it = sol.iterations
         ds = min(ds_max, ds * (1.6 if it < 3 else (1.0 if it < 6 else 0.6)))
         if st["V"] > V_max:
             out.stop_reason = f"V > {V_max}"
