@@ -62,6 +62,7 @@ class FakeSolver:
         self.status = "complete"
         self.script = None
         self.equilibria_result = []
+        self.equilibria_undecided = ""
 
     def run(self, config, observer=None):
         from dedae.analyses.observer import SILENT
@@ -81,3 +82,8 @@ class FakeSolver:
     def equilibria(self, phi, p, k, jlim, limit, cells):
         self.calls.append(dict(phi=phi, p=p, k=k, jlim=jlim, limit=limit, cells=cells))
         return self.equilibria_result
+
+    def search(self, phi, p, k, jlim, limit, cells):
+        from dedae.analyses.equilibria import EquilibriaAnswer
+
+        return EquilibriaAnswer(self.equilibria(phi, p, k, jlim, limit, cells), self.equilibria_undecided)

@@ -35,4 +35,5 @@ def fake_solver(monkeypatch):
     fake = FakeSolver()
     monkeypatch.setattr(job, "run_config", fake.run)
     monkeypatch.setattr(equilibria, "equilibria", fake.equilibria)
+    monkeypatch.setattr(equilibria, "search", fake.search)
     return fake

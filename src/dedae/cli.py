@@ -217,11 +217,13 @@ def cmd_equilibria(args) -> int:
     _check_num("--cells", cells, 4, MAX_CELLS, allowed=f"an integer in [4, {MAX_CELLS}]")
 
     analyses = _lazy("dedae.analyses.equilibria", "the solvers")
-    eqs = analyses.equilibria(phi=args.phi, p=args.p, k=k, jlim=jlim, limit=args.limit, cells=cells)
-    eqs = sorted(eqs, key=lambda e: e["V"])
+    answer = analyses.search(phi=args.phi, p=args.p, k=k, jlim=jlim, limit=args.limit, cells=cells)
+    eqs = sorted(answer.states, key=lambda e: e["V"])
     if args.json:
         from dedae.io.archive import json_safe
-        print(json.dumps(json_safe(eqs), allow_nan=False))
+        # an incomplete answer says so in its last row rather than passing for a complete list
+        rows = eqs + ([{"undecided": answer.undecided}] if answer.undecided else [])
+        print(json.dumps(json_safe(rows), allow_nan=False))
         return EXIT_OK
     cols = ("V", "p", "phi", "pole_stretch", "convex", "morse_index", "stable")
     print(f"{len(eqs)} equilibri{'um' if len(eqs) == 1 else 'a'} at p = {args.p:g}, phi = {args.phi:g} "
@@ -232,6 +234,8 @@ def cmd_equilibria(args) -> int:
         print("  ".join(c.rjust(w[i]) for i, c in enumerate(cols)))
         for r in rows:
             print("  ".join(x.rjust(w[i]) for i, x in enumerate(r)))
+    if answer.undecided:
+        print(f"undecided: {answer.undecided}")
     return EXIT_OK
 
 

@@ -1,21 +1,40 @@
-"""``dedae equilibria``: every equilibrium at a pressure and voltage of the paper's material, as plain rows."""
+"""``dedae equilibria``: every equilibrium at a pressure and voltage of the paper's material, as plain rows,
+with what the search could not decide."""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from dedae.discrete.grid import Grid
 from dedae.model.material import Material
-from dedae.static.equilibria import equilibria_at
+from dedae.static.equilibria import search_equilibria
 
 KEYS = ("V", "p", "phi", "pole_stretch", "convex", "morse_index", "stable")
 
 
-def equilibria(phi: float, p: float, k: float = 1.0, jlim: float = 270.0, limit: str = "short",
-               cells: int = 100) -> list[dict]:
+@dataclass(frozen=True)
+class EquilibriaAnswer:
+    """The states (plain rows, sorted by V) and ``undecided``: '' when the list is complete, else which part
+    of the state space the search could not resolve (the list may then miss states there)."""
+
+    states: list
+    undecided: str = ""
+
+
+def search(phi: float, p: float, k: float = 1.0, jlim: float = 270.0, limit: str = "short",
+           cells: int = 100) -> EquilibriaAnswer:
     """Every equilibrium at pressure p and voltage phi (pressure control), sorted by V: V, p, phi,
-    pole_stretch, convex, morse_index, stable."""
+    pole_stretch, convex, morse_index, stable; and the search's note on what it could not decide."""
     mat = Material.paper(k, jlim)
     mat = mat.short_time() if limit == "short" else mat.long_time()
-    rows = equilibria_at(mat, Grid.graded(int(cells)), float(phi), float(p))
-    return [{key: (bool(r[key]) if key in ("convex", "stable") else (int(r[key]) if key == "morse_index"
+    found = search_equilibria(mat, Grid.graded(int(cells)), float(phi), float(p))
+    rows = [{key: (bool(r[key]) if key in ("convex", "stable") else (int(r[key]) if key == "morse_index"
                                                                      else float(r[key])))
-             for key in KEYS} for r in rows]
+             for key in KEYS} for r in found.states]
+    return EquilibriaAnswer(rows, found.undecided)
+
+
+def equilibria(phi: float, p: float, k: float = 1.0, jlim: float = 270.0, limit: str = "short",
+               cells: int = 100) -> list[dict]:
+    """The states of :func:`search` (sorted by V), without its note."""
+    return search(phi, p, k, jlim, limit, cells).states

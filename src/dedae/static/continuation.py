@@ -51,7 +51,8 @@ class CurveFold:
 class CurvePoints:
     """Points of a traced curve, in tracing order: ``rows`` (state dicts), ``states`` (shape unknowns),
     ``tangents`` (unit arclength tangents in (q, p), weighted norm), ``s`` (arclength of each point from the
-    first), the pressure ``folds`` between them (``fold_after[k]``: index of the point before fold k)."""
+    first), the pressure ``folds`` between them (``fold_after[k]``: index of the point before fold k,
+    ``fold_s[k]``: its arclength)."""
 
     rows: list = field(default_factory=list)
     states: list = field(default_factory=list)
@@ -59,6 +60,7 @@ class CurvePoints:
     s: list = field(default_factory=list)
     folds: list = field(default_factory=list)
     fold_after: list = field(default_factory=list)
+    fold_s: list = field(default_factory=list)
     stop_reason: str = ""
 
     def column(self, key):
@@ -228,6 +230,7 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
                                        morse_before=int(st["morse_index"]), morse_after=int(st_new["morse_index"]),
                                        q=q_f.copy()))
             out.fold_after.append(len(out.rows) - 1)
+            out.fold_s.append(s_total + s_f)
         if p_min > 0 and p_new < p_min:
             _low_end(arc, out, q, p, t, s_total, p_min, stop_on_slack)
             return out

@@ -69,33 +69,144 @@ def join_traces(down: CurvePoints, up: CurvePoints) -> CurvePoints:
                        tangents=[-t for t in down.tangents[::-1]] + up.tangents[1:],
                        s=[s_end - x for x in down.s[::-1]] + [s_end + x for x in up.s[1:]],
                        folds=folds, fold_after=after,
+                       fold_s=[s_end - x for x in down.fold_s[::-1]] + [s_end + x for x in up.fold_s],
                        stop_reason=f"low end: {down.stop_reason}; high end: {up.stop_reason}")
+
+
+@dataclass(frozen=True)
+class EquilibriumSearch:
+    """Every equilibrium at (p, phi) the traced curve crosses, sorted by V, and what the search could not
+    decide: ``undecided`` is empty when the list is complete for V below V_max, else it says which part of the
+    state space was not resolved (e.g. the slack states below the pressure where the curve goes slack)."""
+
+    states: list
+    undecided: str = ""
+
+
+_SEARCH_CURVES: dict = {}
+
+
+def _search_curve(material: Material, grid: Grid, phi: float, p_max: float, V_max: float,
+                  p_low: float) -> TracedCurve:
+    """The traced curve of a search, kept for the next search with the same inputs (at most 8 curves)."""
+    key = (repr(material), grid.nodes.tobytes(), float(phi), float(p_max), float(V_max), float(p_low))
+    if key not in _SEARCH_CURVES:
+        if len(_SEARCH_CURVES) >= 8:
+            _SEARCH_CURVES.pop(next(iter(_SEARCH_CURVES)))
+        _SEARCH_CURVES[key] = equilibrium_curve(material, grid, phi, p_max=p_max, V_max=V_max, p_low=p_low)
+    return _SEARCH_CURVES[key]
+
+
+def crossing_count(pts: CurvePoints, p: float) -> int:
+    """How many times the traced curve crosses the pressure p: sign changes of p - p_target along its points
+    with the folds inserted in order (between them p is monotone along the curve)."""
+    seq = []
+    folds_in = {}
+    for k, j in enumerate(pts.fold_after):
+        folds_in.setdefault(j, []).append(k)
+    for j, r in enumerate(pts.rows):
+        seq.append(float(r["p"]))
+        seq.extend(pts.folds[k].p for k in folds_in.get(j, []))
+    d = np.array(seq) - p
+    return int(np.sum(d[:-1] * d[1:] < 0) + np.sum(d == 0.0))
+
+
+def _undecided(pts: CurvePoints, p: float, p_max: float, V_max: float) -> str:
+    """Why the traced curve cannot answer for pressure p, or ''."""
+    low, high = pts.stop_reason.split("; high end: ")
+    low = low.removeprefix("low end: ")
+    notes = []
+    p_low_end = float(pts.rows[0]["p"])
+    if not low.startswith("p = ") and not low.startswith("V < ") and p <= p_low_end * (1 + 1e-12) + 1e-15:
+        what = ("slack states (some sigma1 <= 0: wrinkled, not resolved without a tension-field model)"
+                if low.startswith("slack") else f"the curve's low end ({low})")
+        notes.append(f"below p = {p_low_end:.6g} the traced branch ends in {what}; equilibria there are not "
+                     f"resolved")
+    if not (high.startswith("V >") or high.startswith("p outside")):
+        p_high_end = float(pts.rows[-1]["p"])
+        notes.append(f"the traced curve's high end stopped at V = {pts.rows[-1]['V']:.6g}, p = {p_high_end:.6g} "
+                     f"({high}); states beyond it are not resolved")
+    return "; ".join(notes)
+
+
+def _crossings(arc_prob, mem: Membrane, pts: CurvePoints, p: float) -> list:
+    """The states where the traced curve crosses p: each piece of the curve between two points (split at a
+    fold inside it) is monotone in p, so a sign change of p - p_target on a piece is one crossing, located by
+    Brent on the pseudo-arclength from the piece's first point and polished by pressure-controlled Newton."""
+    from dedae.static.continuation import _Arc, _STEP_FAILURES
+
+    arc = _Arc(mem, arc_prob.phi, p)
+    wq = arc.wq
+    folds_in = {}
+    for k, j in enumerate(pts.fold_after):
+        folds_in.setdefault(j, []).append(k)
+    found = []
+    for j in range(len(pts.rows) - 1):
+        qa, pa, ta = pts.states[j], float(pts.rows[j]["p"]), pts.tangents[j]
+        qb, pb = pts.states[j + 1], float(pts.rows[j + 1]["p"])
+        n = len(qa)
+
+        def sigma(q, pp):
+            return float(wq * ta[:n] @ (q - qa) + ta[n] * (pp - pa))
+
+        nodes = [(0.0, pa, qa)]
+        for k in folds_in.get(j, []):
+            f = pts.folds[k]
+            nodes.append((sigma(f.q, f.p), f.p, f.q))
+        nodes.append((sigma(qb, pb), pb, qb))
+        nodes.sort(key=lambda x: x[0])
+        for (s0, p0, q0), (s1, p1, q1) in zip(nodes[:-1], nodes[1:]):
+            a, b = p0 - p, p1 - p
+            if a == 0.0:
+                found.append(q0)
+                continue
+            if a * b >= 0:
+                continue
+            try:
+                def g(s):
+                    return arc.point(qa, pa, ta, s, tol=1e-10).p - p
+
+                from scipy.optimize import brentq
+
+                s_star = brentq(g, s0, s1, xtol=1e-12 * max(s1 - s0, 1e-6), maxiter=100)
+                q_star = arc.point(qa, pa, ta, s_star, tol=1e-10).q
+            except _STEP_FAILURES:
+                # the arclength corrector failed inside the piece: Newton from the piece's linear interpolation
+                w = a / (a - b)
+                q_star = (1 - w) * q0 + w * q1
+            found.append(q_star)
+        if j == len(pts.rows) - 2 and pb == p:
+            found.append(qb)
+    return found
+
+
+def search_equilibria(material: Material, grid: Grid, phi: float, p: float, p_max: float = 2.5,
+                      V_max: float = np.inf) -> EquilibriumSearch:
+    """Every equilibrium at (p, phi) under pressure control: the crossings of the traced p-V curve with p, each
+    solved for by Brent on the curve's arclength and Newton (docs/numerics.md), with what could not be decided.
+    The curve is traced from min(p/2, 5e-7) (its low end) to V_max, once per (material, grid, phi, p_max,
+    V_max) in a process (a few curves are kept: a scan over p traces once); each state has V, p, phi, pole_stretch, convex,
+    morse_index, stable, slack and the shape x, z."""
+    traced = _search_curve(material, grid, phi, max(p_max, p + 0.5), V_max, min(0.5 * p, 5e-7))
+    mem, pts = traced.membrane, traced.points
+    prob = EquilibriumProblem(mem, Pressure(p), phi)
+    out = []
+    for guess in _crossings(prob, mem, pts, p):
+        try:
+            q = newton(prob, guess)
+        except (NoConvergence, InadmissibleState):
+            continue
+        st = equilibrium_state(prob, q)
+        if any(abs(st["V"] - o["V"]) < 1e-9 * max(1.0, st["V"]) for o in out):
+            continue
+        out.append({"V": st["V"], "p": p, "phi": phi, "pole_stretch": st["pole_stretch"], "convex": st["convex"],
+                    "morse_index": st["morse_index"], "stable": st["morse_index"] == 0, "slack": st["slack"],
+                    "x": mem.grid.split(q)[0].tolist(), "z": mem.grid.split(q)[1].tolist()})
+    out.sort(key=lambda r: r["V"])
+    return EquilibriumSearch(out, _undecided(pts, p, p_max, V_max))
 
 
 def equilibria_at(material: Material, grid: Grid, phi: float, p: float, p_max: float = 2.5,
                   V_max: float = np.inf) -> list[dict]:
-    """Every equilibrium at (p, phi) under pressure control: the traced curve crossed with p, refined by Newton.
-    Sorted by V; each with V, p, phi, pole_stretch, convex, morse_index, stable, slack and the shape x, z."""
-    traced = equilibrium_curve(material, grid, phi, p_max=max(p_max, p + 0.5), V_max=V_max, max_points=2000)
-    mem, pts = traced.membrane, traced.points
-    ps = np.array([r["p"] for r in pts.rows])
-    out = []
-    prob = EquilibriumProblem(mem, Pressure(p), phi)
-    for i in range(len(ps) - 1):
-        a, b = ps[i] - p, ps[i + 1] - p
-        if a == 0 or a * b < 0:
-            w = a / (a - b) if a != b else 0.0
-            guess = (1 - w) * pts.states[i] + w * pts.states[i + 1]
-            try:
-                q = newton(prob, guess)
-            except (NoConvergence, InadmissibleState):
-                continue
-            st = equilibrium_state(prob, q)
-            if any(abs(st["V"] - o["V"]) < 1e-6 * max(1.0, st["V"]) for o in out):
-                continue
-            stable = st["morse_index"] == 0
-            out.append({"V": st["V"], "p": p, "phi": phi, "pole_stretch": st["pole_stretch"], "convex": st["convex"],
-                        "morse_index": st["morse_index"], "stable": stable, "slack": st["slack"],
-                        "x": mem.grid.split(q)[0].tolist(), "z": mem.grid.split(q)[1].tolist()})
-    out.sort(key=lambda r: r["V"])
-    return out
+    """The states of :func:`search_equilibria` (sorted by V), without its note on what it could not decide."""
+    return search_equilibria(material, grid, phi, p, p_max, V_max).states

@@ -293,6 +293,22 @@ def test_equilibria_table(api, capsys):
     assert out[2].split()[0] == "5" and out[3].split()[4] == "no"
 
 
+def test_equilibria_says_when_it_cannot_decide(api, capsys):
+    """An incomplete search is not passed off as a complete list: the table ends with the note, the JSON
+    list with an {"undecided": ...} row."""
+    api.equilibria_result = EQS[:1]
+    api.equilibria_undecided = "below p = 0.01 the traced branch ends in slack states"
+    assert cli.main(["equilibria", "--phi", "0.17", "--p", "0.001"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[-1] == "undecided: below p = 0.01 the traced branch ends in slack states"
+    assert cli.main(["equilibria", "--phi", "0.17", "--p", "0.001", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert len(d) == 2 and d[-1] == {"undecided": api.equilibria_undecided} and d[0]["V"] == 30.0
+    api.equilibria_undecided = ""
+    assert cli.main(["equilibria", "--phi", "0.17", "--p", "1.47", "--json"]) == 0
+    assert all("undecided" not in e for e in json.loads(capsys.readouterr().out))
+
+
 @pytest.mark.parametrize("argv,fragment", [
     (["--phi", "x", "--p", "1"], "--phi"),
     (["--phi", "0.1"], "required"),
