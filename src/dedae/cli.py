@@ -181,7 +181,9 @@ def cmd_info(args) -> int:
              "  final: " + ", ".join(f"{k} = {_fmt(f[k])}" for k in ("t", "V", "p", "phi", "pole_stretch")),
              f"  outputs: {len(d['samples']['t'])}"]
     if d["curve"] is not None:
-        lines.append(f"  curve: {len(d['curve']['V'])} points")
+        folds = [e for e in d["events"] if e["kind"] == "fold"]
+        lines.append(f"  curve: {len(d['curve']['V'])} points"
+                     + (f", {len(folds)} pressure folds (listed with the events)" if folds else ""))
     lines.append(f"  events: {len(d['events'])}")
     for e in d["events"]:
         rest = ", ".join(f"{k} = {_fmt(v)}" for k, v in e.items() if k not in ("kind", "t", "phi"))

@@ -6,12 +6,12 @@ import numpy as np
 
 from dedae.analyses.observer import SILENT, Observer
 from dedae.analyses.recorder import Recorder
-from dedae.analyses.result import Curve, Result
+from dedae.analyses.result import Curve, Event, Result
 from dedae.discrete.membrane import Membrane
 from dedae.model.loading import Pressure
 from dedae.model.material import InadmissibleState
 from dedae.static.descent import inflate
-from dedae.static.equilibria import equilibrium_curve
+from dedae.static.equilibria import equilibrium_curve, sample_curve
 from dedae.static.errors import NoConvergence
 
 
@@ -23,16 +23,25 @@ def curve_from(rows) -> Curve:
                  stable=col("stability") > 0, slack=col("slack").astype(bool))
 
 
+def fold_events(folds) -> list[Event]:
+    """The pressure folds of a traced curve as events (kind 'fold', t = 0): V, p, pole_stretch, extremum
+    (maximum or minimum of p), the Morse index before and after along the curve (low end to high end)."""
+    return [Event("fold", 0.0, f.phi, f.as_row()) for f in folds]
+
+
 def run_curve(scene, observer: Observer = SILENT) -> Result:
     """The p-V curve at voltage.phi, with the gas line through p0 on the same curve family (figs. 4, 6, 8)."""
     mat = scene.material.short_time() if scene.curve_limit == "short" else scene.material.long_time()
     if mat.k <= 0:
         raise ValueError("the long-time limit of a membrane with no equilibrium spring (k = 0) is a fluid: no curve")
     phi = scene.voltage.phi
-    traced = equilibrium_curve(mat, scene.grid, phi, scene.curve_p_max, scene.curve_V_max, scene.curve_points)
-    mem, pts = traced.membrane, traced.points
+    traced = equilibrium_curve(mat, scene.grid, phi, scene.curve_p_max, scene.curve_V_max)
+    mem = traced.membrane
+    # curve.points states equally spaced in arclength, plus the folds at their exact places
+    pts = sample_curve(traced, phi, scene.curve_points)
     rec = Recorder(scene, mem, Pressure)
     curve = curve_from(pts.rows)
+    rec.events.extend(fold_events(traced.points.folds))
     try:
         q0 = inflate(Membrane(scene.grid, scene.material.short_time()), scene.p0).q
         V0 = mem.volume(q0)
@@ -43,5 +52,5 @@ def run_curve(scene, observer: Observer = SILENT) -> Result:
         pass
     rec.info["stop_reason"] = pts.stop_reason
     rec.info["limit"] = scene.curve_limit
-    rec.steps = len(pts.rows)
+    rec.steps = len(traced.points.rows)  # continuation steps; the stored curve is resampled
     return rec.result("complete", curve=curve)

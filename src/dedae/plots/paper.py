@@ -200,18 +200,19 @@ def _field_panels(axes, items, names=("l1", "l2", "sigma1", "sigma2")):
 
 def fig04(runs, out, notes):
     names = [n for n in sorted(runs) if n.startswith("fig04_")]
-    curves, V0 = [], float("nan")
+    curves, folds, V0 = [], [], float("nan")
     for n in sorted(names, key=lambda n: float(runs[n]["config"].get("voltage.phi"))):
         r = result_of(runs, n)
         if r is None:
             continue
         curves.append((r.curve, rf"$\Phi$ = {runs[n]['config'].get('voltage.phi'):g}"))
+        folds.append(P.fold_marks(r))
         V0 = _v0(r, 1.9) if not math.isfinite(V0) else V0
     gas = [_gas_line(V0, vc, p0, label=rf"{k + 1}: gas, $V_c$ = {vc:g}, $p_0$ = {p0:g}")
            for k, (vc, p0) in enumerate(GAS_FIG4)] if math.isfinite(V0) else []
     fig, axes = _new(1, 2, figsize=(11.5, 4.6))
-    P.draw_pv_curves(axes[0, 0], curves, gas, xlim=(0, 150), ylim=(0, 2.6))
-    P.draw_pv_curves(axes[0, 1], curves, gas, xlim=(0, 20), ylim=(0, 2.1))
+    P.draw_pv_curves(axes[0, 0], curves, gas, xlim=(0, 150), ylim=(0, 2.6), folds=folds)
+    P.draw_pv_curves(axes[0, 1], curves, gas, xlim=(0, 20), ylim=(0, 2.1), folds=folds)
     axes[0, 0].set_title("fig. 4: hyperelastic (k = 1) p-V curves", fontsize=9)
     axes[0, 1].set_title("zoom V < 20", fontsize=9)
     return [_save(fig, out / "fig04_pv_hyperelastic.png")]
@@ -312,7 +313,7 @@ def _after_styles(res, idx):
 
 
 def fig08(runs, out, notes):
-    curves = []
+    curves, folds = [], []
     V0 = float("nan")
     cols = []
     for phi, tag, col in ((0.11, "011", "C0"), (0.12, "012", "C3")):
@@ -325,16 +326,19 @@ def fig08(runs, out, notes):
                 c, note = _long_curve(r, runs[n]["config"])
                 if note:
                     notes.setdefault("curve_notes", []).append(note)
+                fl = [] if note else P.fold_marks(r)  # a re-traced curve: its folds are not the run's
             else:
                 c = r.curve
                 V0 = _v0(r, 1.9) if not math.isfinite(V0) else V0
+                fl = P.fold_marks(r)
             curves.append((c, rf"$\Phi$ = {phi:g}, {name}-time"))
+            folds.append(fl)
             cols.append(col if lim == "short" else ("C9" if col == "C0" else "C1"))
     gas = [_gas_line(V0, vc, p0, label=rf"{k + 1}: gas, $V_c$ = {vc:g}, $p_0$ = {p0:g}")
            for k, (vc, p0) in enumerate(GAS_FIG4)] if math.isfinite(V0) else []
     fig, axes = _new(1, 2, figsize=(11.5, 4.6))
-    P.draw_pv_curves(axes[0, 0], curves, gas, xlim=(0, 150), ylim=(0, 2.1), colors=cols)
-    P.draw_pv_curves(axes[0, 1], curves, gas, xlim=(0, 20), ylim=(0, 2.1), colors=cols)
+    P.draw_pv_curves(axes[0, 0], curves, gas, xlim=(0, 150), ylim=(0, 2.1), colors=cols, folds=folds)
+    P.draw_pv_curves(axes[0, 1], curves, gas, xlim=(0, 20), ylim=(0, 2.1), colors=cols, folds=folds)
     axes[0, 0].set_title("fig. 8: k = 0.5, short/long-time limits with voltage", fontsize=9)
     axes[0, 1].set_title("zoom V < 20", fontsize=9)
     return [_save(fig, out / "fig08_pv_voltage.png")]

@@ -34,6 +34,7 @@ __all__ = [
     "plot_volume_voltage",
     "plot_pv_curves",
     "draw_pv_curves",
+    "fold_marks",
     "plot_equilibrium_shapes",
     "plot_result",
     "plot_archive",
@@ -393,24 +394,36 @@ def plot_volume_voltage(results, path, labels=None) -> str:
         release(fig)
 
 
-def plot_pv_curves(curves, path, gas_lines=(), xlim=None, ylim=None) -> str:
+def fold_marks(result) -> list[dict]:
+    """The pressure folds of a curve result (its 'fold' events): V, p and whether each is a maximum."""
+    out = []
+    for e in getattr(result, "events", ()) or ():
+        if e.kind == "fold" and "V" in e.data and "p" in e.data:
+            out.append({"V": float(e.data["V"]), "p": float(e.data["p"]),
+                        "maximum": e.data.get("extremum") == "maximum"})
+    return out
+
+
+def plot_pv_curves(curves, path, gas_lines=(), xlim=None, ylim=None, folds=None) -> str:
     """p against V (figs. 4, 6, 8): stable parts solid, unstable dashed (Curve.stable), slack points omitted;
     gas-law lines p = C/(V+Vc) - p_atm dotted.
 
     ``curves``: list of (Curve or Curve-like dict, label); a bare Curve/dict (with optional 'label') also works.
     ``gas_lines``: dicts with Vc, C, p_atm (and an optional label).  ``xlim``, ``ylim``: fixed axis ranges
-    (default: the curves' data range).
+    (default: the curves' data range). ``folds``: per curve, its pressure folds (:func:`fold_marks`), marked
+    at their solved-for places.
     """
     fig, axes = new_figure(figsize=(6.4, 4.8))
     try:
-        draw_pv_curves(axes[0, 0], curves, gas_lines, xlim=xlim, ylim=ylim)
+        draw_pv_curves(axes[0, 0], curves, gas_lines, xlim=xlim, ylim=ylim, folds=folds)
         return save(fig, path)
     finally:
         release(fig)
 
 
-def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) -> int:
-    """The p-V drawing of :func:`plot_pv_curves` on an existing axes; returns the number of curves drawn."""
+def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None, folds=None) -> int:
+    """The p-V drawing of :func:`plot_pv_curves` on an existing axes; returns the number of curves drawn.
+    ``folds`` (one list per curve, or None): pressure maxima marked ^, minima v, in the curve's colour."""
     items = []
     for c in curves or ():
         if isinstance(c, tuple) and len(c) == 2:
@@ -452,6 +465,10 @@ def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) 
             first = False
         if not first:
             drawn += 1
+        marks = folds[k] if folds is not None and k < len(folds) else ()
+        for j, f in enumerate(marks or ()):
+            ax.plot([f["V"]], [f["p"]], ls="none", marker="^" if f["maximum"] else "v", ms=5, mfc="none",
+                    color=cols[k % len(cols)])
     if not drawn:
         no_data(ax, "no curve")
     else:
@@ -466,6 +483,8 @@ def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) 
         # style key: solid stable, dashed unstable
         ax.plot([], [], color="0.3", ls="-", label="stable")
         ax.plot([], [], color="0.3", ls="--", label="unstable")
+        if any(folds or ()):
+            ax.plot([], [], color="0.3", ls="none", marker="^", mfc="none", label="pressure max / min (v)")
         ax.legend(loc="best", fontsize=7)
     ax.set_xlabel(LABEL_V)
     ax.set_ylabel(LABEL_P)
@@ -617,9 +636,10 @@ def plot_result(result, outdir) -> list[str]:
         written.append(plot_volume_voltage([result], out("volume_voltage"), [result.name]))
         written.append(plot_shapes(result, out("shapes")))
     elif analysis == "curve":
-        curves = []
+        curves, folds = [], []
         if result.curve is not None:
             curves.append((result.curve, _curve_label(result)))
+            folds.append(fold_marks(result))
         for k, c in enumerate(info.get("curves") or ()):
             lab = c.get("label") if isinstance(c, dict) else getattr(c, "label", None)
             curves.append((c, lab if lab is not None else f"curve {k + 2}"))
@@ -627,7 +647,7 @@ def plot_result(result, outdir) -> list[str]:
             V, p = scalar(result, "V"), scalar(result, "p")
             if V is not None and p is not None:
                 curves.append(({"V": V, "p": p}, str(result.name)))
-        written.append(plot_pv_curves(curves, out("pv_curves"), gas_lines=info.get("gas_lines") or ()))
+        written.append(plot_pv_curves(curves, out("pv_curves"), gas_lines=info.get("gas_lines") or (), folds=folds))
         if info.get("shapes"):
             written.append(plot_equilibrium_shapes(info["shapes"], out("equilibrium_shapes")))
     else:

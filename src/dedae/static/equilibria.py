@@ -73,6 +73,43 @@ def join_traces(down: CurvePoints, up: CurvePoints) -> CurvePoints:
                        stop_reason=f"low end: {down.stop_reason}; high end: {up.stop_reason}")
 
 
+def sample_curve(traced: TracedCurve, phi: float, points: int) -> CurvePoints:
+    """``points`` states of a traced curve equally spaced in its pseudo-arclength (both ends included), each
+    solved for by the arclength corrector from the traced point before it, with the curve's folds inserted at
+    their exact places (so the curve has points + len(folds) rows; ``fold_after`` indexes these rows)."""
+    from dedae.static.continuation import _Arc, _STEP_FAILURES
+
+    pts = traced.points
+    s = np.asarray(pts.s, dtype=float)
+    arc = _Arc(traced.membrane, phi, float(pts.rows[0]["p"]))
+    targets = np.linspace(s[0], s[-1], max(2, int(points)))
+    seg = np.clip(np.searchsorted(s, targets, side="right") - 1, 0, len(s) - 1)
+    out = CurvePoints(stop_reason=pts.stop_reason)
+    fold_k = 0
+    for target, j in zip(targets, seg):
+        while fold_k < len(pts.folds) and pts.fold_s[fold_k] < target:
+            f = pts.folds[fold_k]
+            out.rows.append(arc.state(f.q, f.p))
+            out.states.append(f.q.copy())
+            out.s.append(pts.fold_s[fold_k])
+            out.folds.append(f)
+            out.fold_after.append(len(out.rows) - 2)
+            out.fold_s.append(pts.fold_s[fold_k])
+            fold_k += 1
+        q, p = pts.states[j], float(pts.rows[j]["p"])
+        sigma = float(target - s[j])
+        if sigma > 1e-14 * max(1.0, abs(target)):
+            try:
+                sol = arc.point(q, p, pts.tangents[j], sigma, tol=1e-10)
+                q, p = sol.q, sol.p
+            except _STEP_FAILURES:
+                pass  # keep the traced point itself: an exact equilibrium, at most one step away
+        out.rows.append(arc.state(q, p))
+        out.states.append(np.array(q))
+        out.s.append(float(target))
+    return out
+
+
 @dataclass(frozen=True)
 class EquilibriumSearch:
     """Every equilibrium at (p, phi) the traced curve crosses, sorted by V, and what the search could not

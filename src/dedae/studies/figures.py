@@ -173,12 +173,23 @@ def summary(runs, out, notes, total_s) -> str:
         bits = []
         if r.analysis == "curve":
             c = r.curve
-            if c is not None and len(c.V):
-                pk = _peaks(c.V, c.p)
-                bits.append("p peaks (V, p): " + ", ".join(f"({_g(a)}, {_g(b)})" for a, b in pk[:4]))
+            folds = [e.data for e in r.events if e.kind == "fold"]
+            if folds:
+                # the solved-for pressure folds (events), in order along the curve from its low end
+                pk = [(f["V"], f["p"]) for f in folds if f.get("extremum") == "maximum"]
+                vl = [(f["V"], f["p"]) for f in folds if f.get("extremum") == "minimum"]
+                bits.append(f"{len(pk)} pressure maxima (V, p): " + ", ".join(f"({_g(a, 5)}, {_g(b, 7)})"
+                                                                              for a, b in pk))
+                if vl:
+                    bits.append(f"{len(vl)} minima: " + ", ".join(f"({_g(a, 5)}, {_g(b, 7)})" for a, b in vl))
+            elif c is not None and len(c.V):
+                pk = _peaks(c.V, c.p)  # an archive without fold events: the nearest samples, said so
+                bits.append("p peaks (V, p) read from the samples: " + ", ".join(f"({_g(a)}, {_g(b)})"
+                                                                                for a, b in pk[:4]))
                 vl = _valleys(c.V, c.p)
                 if vl:
                     bits.append("valleys: " + ", ".join(f"({_g(a)}, {_g(b)})" for a, b in vl[:4]))
+            if c is not None and len(c.V):
                 bits.append(f"V in [{_g(np.min(c.V))}, {_g(np.max(c.V))}], {len(c.V)} points")
             if (r.info or {}).get("V0") is not None:
                 bits.append(f"V0(p0) = {_g(r.info['V0'])}")
