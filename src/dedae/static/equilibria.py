@@ -201,12 +201,14 @@ def _crossings(arc_prob, mem: Membrane, pts: CurvePoints, p: float) -> list:
                 continue
             try:
                 def g(s):
-                    return arc.point(qa, pa, ta, s, tol=1e-10).p - p
+                    return arc.point(qa, pa, ta, s, tol=1e-9).p - p
 
                 from scipy.optimize import brentq
 
-                s_star = brentq(g, s0, s1, xtol=1e-12 * max(s1 - s0, 1e-6), maxiter=100)
-                q_star = arc.point(qa, pa, ta, s_star, tol=1e-10).q
+                # near enough for the pressure-controlled Newton that follows to converge to this crossing and
+                # no other: the piece is monotone in p and ends at most at a fold
+                s_star = brentq(g, s0, s1, xtol=1e-6 * (s1 - s0), maxiter=100)
+                q_star = arc.point(qa, pa, ta, s_star, tol=1e-9).q
             except _STEP_FAILURES:
                 # the arclength corrector failed inside the piece: Newton from the piece's linear interpolation
                 w = a / (a - b)
@@ -220,7 +222,7 @@ def _crossings(arc_prob, mem: Membrane, pts: CurvePoints, p: float) -> list:
 def search_equilibria(material: Material, grid: Grid, phi: float, p: float, p_max: float = 2.5,
                       V_max: float = np.inf) -> EquilibriumSearch:
     """Every equilibrium at (p, phi) under pressure control: the crossings of the traced p-V curve with p, each
-    solved for by Brent on the curve's arclength and Newton (docs/numerics.md), with what could not be decided.
+    located by Brent on the curve's arclength and solved by Newton (docs/numerics.md), with what could not be decided.
     The curve is traced from min(p/2, 5e-7) (its low end) to V_max, once per (material, grid, phi, p_max,
     V_max) in a process (a few curves are kept: a scan over p traces once); each state has V, p, phi, pole_stretch, convex,
     morse_index, stable, slack and the shape x, z."""
