@@ -116,6 +116,8 @@ def _follow_path(scene, prob: EquilibriumProblem, q, rec: Recorder, rows: list, 
         for snap in followed.snaps:
             rec.record_snap(_time_of(snap.phi, seg), snap.phi, snap.before, snap.after, z1, z2,
                             snap.state_before, snap.state_after)
+            if snap.fold is not None:  # the voltage fold the snap starts from, solved for
+                rec.events.append(Event("fold", _time_of(snap.fold.phi, seg), snap.fold.phi, snap.fold.as_row()))
         if scene.snap == "stop" and followed.snaps:
             return "stopped: snap_through"
     return "complete"

@@ -19,6 +19,7 @@ from dedae.model.loading import Pressure
 from dedae.model.material import InadmissibleState
 from dedae.static.descent import land
 from dedae.static.errors import NoConvergence
+from dedae.static.extrema import refine
 from dedae.static.newton import arclength_constraint, bordered_newton, newton
 from dedae.static.problem import EquilibriumProblem
 from dedae.static.stability import equilibrium_state
@@ -259,14 +260,130 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
 
 
 @dataclass(frozen=True)
+class VoltageFold:
+    """A voltage fold of a path at frozen dashpots and fixed gas: the extremum of phi along the equilibrium
+    branch (``maximum``: phi is largest there, the end of a rising path's stable branch), where the Hessian
+    of G turns singular. ``morse_before``/``morse_after``: negative eigenvalues of the Hessian of G (with the
+    gas term) on the path's side and on the far side; ``q`` its shape."""
+
+    phi: float
+    V: float
+    p: float
+    pole_stretch: float
+    maximum: bool
+    morse_before: int
+    morse_after: int
+    q: np.ndarray
+
+    def as_row(self) -> dict:
+        """The fold as event data (no shape)."""
+        return {"V": self.V, "p": self.p, "pole_stretch": self.pole_stretch,
+                "extremum": "maximum" if self.maximum else "minimum", "parameter": "phi",
+                "morse_index_before": int(self.morse_before), "morse_index_after": int(self.morse_after)}
+
+
+def potential_morse_index(problem: EquilibriumProblem, q) -> int:
+    """Negative eigenvalues of the Hessian of G, K + gamma u u^T (gamma = -dp/dV >= 0 of the gas), from K's
+    inertia and one solve (Haynsworth: In([[K, u], [u^T, -1/gamma]]) = In(K) + In(-1/gamma - u^T K^-1 u)
+    = In(K + gamma u u^T) + In(-1/gamma))."""
+    from dedae.static.stability import morse_index
+
+    T = problem.terms(q)
+    mem = problem.membrane
+    neg = morse_index(mem, T)
+    gamma = T.gas_stiffness
+    if gamma <= 0.0:
+        return neg
+    x = spla.spsolve(mem.sparse(T.stiffness).tocsc(), T.volume_gradient)
+    s = 1.0 / gamma + float(T.volume_gradient @ x)
+    return neg + (1 if s > 0 else 0) - 1
+
+
+def _phi_at_volume(problem: EquilibriumProblem, q0, phi0: float, V_target: float, tol: float = 1e-10,
+                   max_iter: int = 30):
+    """The equilibrium at prescribed volume with the voltage free: Newton on (grad G(q; phi), V(q) - V*) in
+    (q, phi). On V = V* the gas pressure is fixed, so the Jacobian is [[K, dgradF/dphi], [u^T, 0]] with the
+    gas term gamma u (u^T dq) = gamma u (V* - V) moved to the right-hand side. phi(V) is smooth through a
+    voltage fold (where dV/ds != 0), so the fold is its extremum."""
+    mem = problem.membrane
+    q, phi = np.array(q0, dtype=float), float(phi0)
+    n = len(q)
+    for _ in range(max_iter):
+        prob = problem.at(phi=phi)
+        T = prob.terms(q)
+        c = V_target - T.volume
+        if prob.balanced(T.gradient, T.cells, tol) and abs(c) < 1e-12 * max(1.0, V_target):
+            return q, phi
+        A = mem.bordered_csc(T.stiffness, mem.electric_gradient(q, phi), T.volume_gradient, 0.0)
+        rhs = np.concatenate([-T.gradient - T.gas_stiffness * c * T.volume_gradient, [c]])
+        d = spla.spsolve(A, rhs)
+        if not np.all(np.isfinite(d)):
+            raise NoConvergence("singular volume-controlled voltage Newton")
+        t = 1.0
+        while not np.isfinite(problem.at(phi=phi + t * d[n]).potential(q + t * d[:n])):
+            t *= 0.5
+            if t < 1e-6:
+                raise NoConvergence("no admissible step")
+        q, phi = q + t * d[:n], phi + t * d[n]
+    raise NoConvergence("volume-controlled voltage Newton did not converge")
+
+
+def locate_voltage_fold(problem: EquilibriumProblem, q, sign: float, dq_dphi=None) -> VoltageFold | None:
+    """The voltage fold next to a stable state q at problem.phi on a path in the direction ``sign``: the
+    extremum of phi(V) (:func:`_phi_at_volume`), bracketed by steps in V growing 4x from the state (towards
+    the side where the path's V moves), then Brent's bounded search. None if no extremum is bracketed."""
+    mem = problem.membrane
+    V_c = mem.volume(q)
+    if dq_dphi is None:
+        rphi = mem.electric_gradient(q, problem.phi)
+        dq_dphi = spla.spsolve(problem.bordered(problem.terms(q)), np.concatenate([-rphi, [0.0]]))[: len(q)]
+    dV = float(mem.volume_gradient(q) @ dq_dphi)
+    sV = 1.0 if sign * dV >= 0 else -1.0
+    state = {"q": q, "phi": problem.phi}
+
+    def phi_of(V):
+        qq, ph = _phi_at_volume(problem, state["q"], state["phi"], V)
+        state.update(q=qq, phi=ph)
+        return ph
+
+    try:
+        h = 1e-6 * max(1.0, V_c)
+        Vs, fs = [V_c], [sign * problem.phi]
+        for _ in range(25):
+            Vs.append(V_c + sV * h)
+            fs.append(sign * phi_of(Vs[-1]))
+            if len(fs) >= 3 and fs[-1] < fs[-2]:
+                break
+            h *= 4.0
+        else:
+            return None
+        if len(fs) < 3:
+            return None
+        lo, hi = sorted((Vs[-3], Vs[-1]))
+        state.update(q=q, phi=problem.phi)
+        best = refine(lambda V: sign * phi_of(V), lo, hi, maximum=True, xatol=1e-10 * max(1.0, V_c))
+        q_f, phi_f = _phi_at_volume(problem, state["q"], state["phi"], best.x)
+        far = _phi_at_volume(problem, q_f, phi_f, best.x + (best.x - V_c))
+    except (NoConvergence, InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+        return None
+    prob_f = problem.at(phi=phi_f)
+    T = prob_f.terms(q_f, hessian=False)
+    return VoltageFold(phi=float(phi_f), V=float(T.volume), p=float(T.pressure), pole_stretch=mem.pole_stretch(q_f),
+                       maximum=bool(sign > 0), morse_before=potential_morse_index(problem, q),
+                       morse_after=potential_morse_index(problem.at(phi=far[1]), far[0]), q=q_f)
+
+
+@dataclass(frozen=True)
 class SnapThrough:
-    """A snap-through at frozen dashpots: where the stable branch ended and where descent landed."""
+    """A snap-through at frozen dashpots: where the stable branch ended and where descent landed; ``fold``
+    the voltage fold solved for (None where it could not be, then phi is the square-root extrapolation)."""
 
     phi: float
     before: np.ndarray
     after: np.ndarray
     state_before: dict
     state_after: dict
+    fold: VoltageFold | None = None
 
 
 def fold_by_extrapolation(params, indicators) -> float:
@@ -336,19 +453,27 @@ def follow_voltage(problem: EquilibriumProblem, q0, phi_to: float, dphi: float =
         h *= 0.5
         if h >= dphi_min:
             continue
-        # fold: extrapolate its position, step just past it and descend
-        phi_fold = fold_by_extrapolation(hist_phi, hist_ind) if len(hist_phi) > 1 else phi
-        phi_fold = phi + sign * max(sign * (phi_fold - phi), 0.0)
+        # fold: solved for as the extremum of phi along the branch parametrised by V; the square-root
+        # extrapolation of the indicator only where that fails
+        fold = locate_voltage_fold(problem, q, sign)
+        if fold is not None and sign * (fold.phi - phi) >= 0:
+            phi_fold, q_start = fold.phi, fold.q
+        else:
+            fold = None
+            phi_fold = fold_by_extrapolation(hist_phi, hist_ind) if len(hist_phi) > 1 else phi
+            phi_fold = phi + sign * max(sign * (phi_fold - phi), 0.0)
+            q_start = q
         phi_past = phi_fold + sign * max(2 * dphi_min, 1e-9)
         past = problem.at(phi=phi_past)
-        q_after = land(past, q, V_max=V_max)
+        q_after = land(past, q_start, V_max=V_max)
         st_after = equilibrium_state(past, q_after)
         if abs(st_after["V"] - st["V"]) < jump_tol * max(1.0, st["V"]):
             # no real fold (a narrow miss or a convergence hiccup): take the descended state and go on
             q, phi, st, problem = q_after, phi_past, st_after, past
             h = dphi_min * 4
             continue
-        snaps.append(SnapThrough(phi_fold, q.copy(), q_after.copy(), st, st_after))
+        st_before = equilibrium_state(problem.at(phi=phi_fold), q_start) if fold is not None else st
+        snaps.append(SnapThrough(phi_fold, q_start.copy(), q_after.copy(), st_before, st_after, fold))
         q, phi, st, problem = q_after, phi_past, st_after, past
         hist_phi, hist_ind = [phi], [st["stability"]]
         points.append((phi, st, q.copy()))
