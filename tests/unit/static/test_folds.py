@@ -218,3 +218,34 @@ def test_foeppl_hencky_limit_of_the_searched_branch():
     found = search_equilibria(HYPER, Grid.graded(100), 0.0, 1e-6)
     assert len(found.states) == 1
     assert found.states[0]["V"] / (1e-6 / 3) ** (1 / 3) == pytest.approx(0.96516, abs=1e-3)
+
+
+# ---------------------------------------------------------------- voltage folds of quasi-static paths
+def test_voltage_fold_of_a_fixed_air_ramp_is_solved_for():
+    """The hyperelastic balloon with fixed air (p0 = 1.9, Vc = 525) under a rising voltage: the snap starts
+    at a voltage fold that is the maximum of phi along the branch (phi(V) lower on both sides), where the
+    Hessian of G is singular (indicator ~ 0 against O(1) on the path), Morse index 0 before and 1 after."""
+    from dedae.model.loading import FixedAir
+    from dedae.static.continuation import _phi_at_volume, follow_voltage
+    from dedae.static.stability import indicator_exact
+
+    mem = Membrane(Grid.graded(40), HYPER)
+    q = inflate(mem, 1.9).q
+    gas = FixedAir.through(1.9, mem.volume(q), 525.0)
+    prob = EquilibriumProblem(mem, gas, 0.0)
+    path = follow_voltage(prob, q, 0.2, dphi=0.004)
+    assert len(path.snaps) == 1
+    snap = path.snaps[0]
+    f = snap.fold
+    assert f is not None and f.maximum and (f.morse_before, f.morse_after) == (0, 1)
+    assert snap.phi == f.phi and 0.15 < f.phi < 0.16
+    before = [ph for ph, st, _ in path.points if st["V"] < f.V]  # the stable branch up to the snap
+    assert len(before) > 10 and max(before) <= f.phi and f.phi - max(before) < 1e-6
+    at_fold = prob.at(phi=f.phi)
+    lam = indicator_exact(mem, at_fold.terms(f.q))
+    scale = indicator_exact(mem, prob.at(phi=0.1).terms(path.points[len(path.points) // 3][2]))
+    assert abs(lam) < 1e-6 * abs(scale), (lam, scale)
+    for dV in (-1e-3, 1e-3):
+        _, ph = _phi_at_volume(prob, f.q, f.phi, f.V + dV)
+        assert ph < f.phi
+    assert snap.state_after["V"] > f.V + 1.0  # it snaps to a larger balloon
