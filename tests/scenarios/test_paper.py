@@ -1,5 +1,5 @@
 """The paper's equilibrium figures (Lv et al. 2019): fig. 5 (seven coexisting equilibria at phi = 0.17,
-p = 1.47) and the change of the fig. 4 p-V curves above phi ~ 0.145 (hyperelastic, k = 1, Jlim = 270).
+p = 1.47) and the change of the fig. 4 p-V curves above phi = 0.1439 (hyperelastic, k = 1, Jlim = 270).
 
 What the paper states is asserted as stated; what our model gives beyond that is reported in the issue.
 Measured (graded grid): seven equilibria at N = 60, 100, 200 but nine at N = 80 (the D-E part of the curve,
@@ -101,15 +101,23 @@ def _fold_count(pts):
     return int(np.sum(mi[1:] != mi[:-1]))
 
 
-@pytest.mark.parametrize("phi", [0.12, 0.145])
-def test_fig4_single_pressure_maximum_at_low_voltage(phi):
+def _solved_maxima(pts):
+    """Pressure maxima among the curve's solved-for folds."""
+    return sum(f.maximum for f in pts.folds)
+
+
+@pytest.mark.parametrize("phi,maxima", [(0.12, 1), (0.145, 2)])
+def test_fig4_pressure_maxima_below_and_above_phi_01439(phi, maxima):
+    """One pressure maximum at phi = 0.12; two at phi = 0.145 (the second appears at phi = 0.1439; the
+    paper: about 0.145): the solved-for folds, the sampled points and the Morse index agree."""
     pts = equilibrium_curve(Material.paper(1.0), Grid.graded(100), phi, p_max=2.5, V_max=np.inf).points
-    assert _maxima(pts) == 1
-    assert _fold_count(pts) == 2
+    assert _solved_maxima(pts) == maxima and len(pts.folds) == 2 * maxima
+    assert _maxima(pts) == maxima
+    assert _fold_count(pts) == 2 * maxima
 
 
 def test_fig4_more_than_one_pressure_maximum_at_phi_017(curve017):
-    assert _maxima(curve017) >= 2
+    assert _maxima(curve017) >= 2 and _solved_maxima(curve017) >= 2
     assert _fold_count(curve017) >= 4
     assert curve017.column("morse_index").max() >= 2
 
