@@ -68,7 +68,7 @@ class CurvePoints:
         return np.array([r[key] for r in self.rows])
 
 
-class _Arc:
+class PressureArc:
     """The pseudo-arclength machinery of one curve at fixed phi: tangents and the corrector (Keller)."""
 
     def __init__(self, membrane: Membrane, phi: float, p0: float, zeta1=None, zeta2=None):
@@ -104,10 +104,10 @@ class _Arc:
         return equilibrium_state(self.prob, q)
 
 
-_STEP_FAILURES = (NoConvergence, InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError)
+STEP_FAILURES = (NoConvergence, InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError)
 
 
-def _locate_on_step(arc: _Arc, q, p, t, ds, g, g0, g1, xtol):
+def _locate_on_step(arc: PressureArc, q, p, t, ds, g, g0, g1, xtol):
     """The root s* in (0, ds) of g(point(s)) (g0, g1 its values at the ends, of opposite signs) by Brent on
     the arclength; returns (s*, q, p) of the point there."""
     cache = {}
@@ -126,7 +126,7 @@ def _locate_on_step(arc: _Arc, q, p, t, ds, g, g0, g1, xtol):
     return s_star, sol.q, sol.p
 
 
-def _low_end(arc: _Arc, out: CurvePoints, q, p, t, s_total, p_min: float, stop_on_slack: bool) -> None:
+def _low_end(arc: PressureArc, out: CurvePoints, q, p, t, s_total, p_min: float, stop_on_slack: bool) -> None:
     """Continue the curve from (q, p) down to exactly p_min in geometric pressure steps (natural
     continuation): towards the flat state the arclength corrector meets the singular flat membrane, while
     the pressure-controlled Newton from the Foeppl-Hencky scaling of the previous state (pole height ~ p^(1/3),
@@ -141,7 +141,7 @@ def _low_end(arc: _Arc, out: CurvePoints, q, p, t, s_total, p_min: float, stop_o
         guess = grid.join(grid.nodes + (x - grid.nodes) * r * r, z * r)
         try:
             q_next = newton(arc.prob.at(gas=Pressure(p_next)), guess)
-        except _STEP_FAILURES:
+        except STEP_FAILURES:
             out.stop_reason = f"low end: no equilibrium found at p = {p_next:.3g}"
             return
         t = arc.tangent(q_next, p_next, t)
@@ -174,7 +174,7 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
     changes sign between two accepted points; it is located by Brent's method on the arclength of that step.
     Stops at V_max, p_max, V_min, p_min (the last point then lies exactly at p_min), the lock fraction, a slack
     state (sigma1 <= 0) or after max_points."""
-    arc = _Arc(membrane, phi, p0, zeta1, zeta2)
+    arc = PressureArc(membrane, phi, p0, zeta1, zeta2)
     n = arc.n
     out = CurvePoints()
     q = newton(arc.prob.at(gas=Pressure(p0)), q0)
@@ -199,7 +199,7 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
             try:
                 sol = arc.point(q, p, t, ds)
                 t_new = arc.tangent(sol.q, sol.p, t)
-            except _STEP_FAILURES:
+            except STEP_FAILURES:
                 ds *= 0.5
                 continue
             turn = float(np.arccos(np.clip(arc.wq * t[:n] @ t_new[:n] + t[n] * t_new[n], -1.0, 1.0)))
@@ -299,7 +299,7 @@ def potential_morse_index(problem: EquilibriumProblem, q) -> int:
     return neg + (1 if s > 0 else 0) - 1
 
 
-def _phi_at_volume(problem: EquilibriumProblem, q0, phi0: float, V_target: float, tol: float = 1e-10,
+def phi_at_volume(problem: EquilibriumProblem, q0, phi0: float, V_target: float, tol: float = 1e-10,
                    max_iter: int = 30):
     """The equilibrium at prescribed volume with the voltage free: Newton on (grad G(q; phi), V(q) - V*) in
     (q, phi). On V = V* the gas pressure is fixed, so the Jacobian is [[K, dgradF/dphi], [u^T, 0]] with the
@@ -330,7 +330,7 @@ def _phi_at_volume(problem: EquilibriumProblem, q0, phi0: float, V_target: float
 
 def locate_voltage_fold(problem: EquilibriumProblem, q, sign: float, dq_dphi=None) -> VoltageFold | None:
     """The voltage fold next to a stable state q at problem.phi on a path in the direction ``sign``: the
-    extremum of phi(V) (:func:`_phi_at_volume`), bracketed by steps in V growing 4x from the state (towards
+    extremum of phi(V) (:func:`phi_at_volume`), bracketed by steps in V growing 4x from the state (towards
     the side where the path's V moves), then Brent's bounded search. None if no extremum is bracketed."""
     mem = problem.membrane
     V_c = mem.volume(q)
@@ -342,7 +342,7 @@ def locate_voltage_fold(problem: EquilibriumProblem, q, sign: float, dq_dphi=Non
     state = {"q": q, "phi": problem.phi}
 
     def phi_of(V):
-        qq, ph = _phi_at_volume(problem, state["q"], state["phi"], V)
+        qq, ph = phi_at_volume(problem, state["q"], state["phi"], V)
         state.update(q=qq, phi=ph)
         return ph
 
@@ -362,8 +362,8 @@ def locate_voltage_fold(problem: EquilibriumProblem, q, sign: float, dq_dphi=Non
         lo, hi = sorted((Vs[-3], Vs[-1]))
         state.update(q=q, phi=problem.phi)
         best = refine(lambda V: sign * phi_of(V), lo, hi, maximum=True, xatol=1e-10 * max(1.0, V_c))
-        q_f, phi_f = _phi_at_volume(problem, state["q"], state["phi"], best.x)
-        far = _phi_at_volume(problem, q_f, phi_f, best.x + (best.x - V_c))
+        q_f, phi_f = phi_at_volume(problem, state["q"], state["phi"], best.x)
+        far = phi_at_volume(problem, q_f, phi_f, best.x + (best.x - V_c))
     except (NoConvergence, InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
         return None
     prob_f = problem.at(phi=phi_f)

@@ -9,12 +9,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.optimize import brentq
 
 from dedae.discrete.grid import Grid
 from dedae.discrete.membrane import Membrane
 from dedae.model.loading import Pressure
 from dedae.model.material import InadmissibleState, Material
-from dedae.static.continuation import CurveFold, CurvePoints, follow_voltage, trace_pressure
+from dedae.static.continuation import (STEP_FAILURES, CurveFold, CurvePoints, PressureArc, follow_voltage,
+                                       trace_pressure)
 from dedae.static.descent import inflate
 from dedae.static.errors import NoConvergence
 from dedae.static.newton import newton
@@ -77,11 +79,9 @@ def sample_curve(traced: TracedCurve, phi: float, points: int) -> CurvePoints:
     """``points`` states of a traced curve equally spaced in its pseudo-arclength (both ends included), each
     solved for by the arclength corrector from the traced point before it, with the curve's folds inserted at
     their exact places (so the curve has points + len(folds) rows; ``fold_after`` indexes these rows)."""
-    from dedae.static.continuation import _Arc, _STEP_FAILURES
-
     pts = traced.points
     s = np.asarray(pts.s, dtype=float)
-    arc = _Arc(traced.membrane, phi, float(pts.rows[0]["p"]))
+    arc = PressureArc(traced.membrane, phi, float(pts.rows[0]["p"]))
     targets = np.linspace(s[0], s[-1], max(2, int(points)))
     seg = np.clip(np.searchsorted(s, targets, side="right") - 1, 0, len(s) - 1)
     out = CurvePoints(stop_reason=pts.stop_reason)
@@ -102,7 +102,7 @@ def sample_curve(traced: TracedCurve, phi: float, points: int) -> CurvePoints:
             try:
                 sol = arc.point(q, p, pts.tangents[j], sigma, tol=1e-10)
                 q, p = sol.q, sol.p
-            except _STEP_FAILURES:
+            except STEP_FAILURES:
                 pass  # keep the traced point itself: an exact equilibrium, at most one step away
         out.rows.append(arc.state(q, p))
         out.states.append(np.array(q))
@@ -166,13 +166,11 @@ def _undecided(pts: CurvePoints, p: float, p_max: float, V_max: float) -> str:
     return "; ".join(notes)
 
 
-def _crossings(arc_prob, mem: Membrane, pts: CurvePoints, p: float) -> list:
+def _crossings(mem: Membrane, phi: float, pts: CurvePoints, p: float) -> list:
     """The states where the traced curve crosses p: each piece of the curve between two points (split at a
     fold inside it) is monotone in p, so a sign change of p - p_target on a piece is one crossing, located by
     Brent on the pseudo-arclength from the piece's first point and polished by pressure-controlled Newton."""
-    from dedae.static.continuation import _Arc, _STEP_FAILURES
-
-    arc = _Arc(mem, arc_prob.phi, p)
+    arc = PressureArc(mem, phi, p)
     wq = arc.wq
     folds_in = {}
     for k, j in enumerate(pts.fold_after):
@@ -203,13 +201,11 @@ def _crossings(arc_prob, mem: Membrane, pts: CurvePoints, p: float) -> list:
                 def g(s):
                     return arc.point(qa, pa, ta, s, tol=1e-9).p - p
 
-                from scipy.optimize import brentq
-
                 # near enough for the pressure-controlled Newton that follows to converge to this crossing and
                 # no other: the piece is monotone in p and ends at most at a fold
                 s_star = brentq(g, s0, s1, xtol=1e-6 * (s1 - s0), maxiter=100)
                 q_star = arc.point(qa, pa, ta, s_star, tol=1e-9).q
-            except _STEP_FAILURES:
+            except STEP_FAILURES:
                 # the arclength corrector failed inside the piece: Newton from the piece's linear interpolation
                 w = a / (a - b)
                 q_star = (1 - w) * q0 + w * q1
@@ -230,7 +226,7 @@ def search_equilibria(material: Material, grid: Grid, phi: float, p: float, p_ma
     mem, pts = traced.membrane, traced.points
     prob = EquilibriumProblem(mem, Pressure(p), phi)
     out = []
-    for guess in _crossings(prob, mem, pts, p):
+    for guess in _crossings(mem, phi, pts, p):
         try:
             q = newton(prob, guess)
         except (NoConvergence, InadmissibleState):

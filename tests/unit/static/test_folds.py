@@ -229,7 +229,7 @@ def test_voltage_fold_of_a_fixed_air_ramp_is_solved_for():
     at a voltage fold that is the maximum of phi along the branch (phi(V) lower on both sides), where the
     Hessian of G is singular (indicator ~ 0 against O(1) on the path), Morse index 0 before and 1 after."""
     from dedae.model.loading import FixedAir
-    from dedae.static.continuation import _phi_at_volume, follow_voltage
+    from dedae.static.continuation import phi_at_volume, follow_voltage
     from dedae.static.stability import indicator_exact
 
     mem = Membrane(Grid.graded(40), HYPER)
@@ -249,6 +249,6 @@ def test_voltage_fold_of_a_fixed_air_ramp_is_solved_for():
     scale = indicator_exact(mem, prob.at(phi=0.1).terms(path.points[len(path.points) // 3][2]))
     assert abs(lam) < 1e-6 * abs(scale), (lam, scale)
     for dV in (-1e-3, 1e-3):
-        _, ph = _phi_at_volume(prob, f.q, f.phi, f.V + dV)
+        _, ph = phi_at_volume(prob, f.q, f.phi, f.V + dV)
         assert ph < f.phi
     assert snap.state_after["V"] > f.V + 1.0  # it snaps to a larger balloon
