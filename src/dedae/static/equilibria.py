@@ -159,10 +159,12 @@ def _undecided(pts: CurvePoints, p: float, p_max: float, V_max: float) -> str:
                 if low.startswith("slack") else f"the curve's low end ({low})")
         notes.append(f"below p = {p_low_end:.6g} the traced branch ends in {what}; equilibria there are not "
                      f"resolved")
-    if not (high.startswith("V >") or high.startswith("p outside")):
-        p_high_end = float(pts.rows[-1]["p"])
-        notes.append(f"the traced curve's high end stopped at V = {pts.rows[-1]['V']:.6g}, p = {p_high_end:.6g} "
-                     f"({high}); states beyond it are not resolved")
+    p_high_end = float(pts.rows[-1]["p"])
+    # decided at the high end: the curve passed V_max, or rose past p_max (the Gent-stiffened branch)
+    if not (high.startswith("V >") or (high.startswith("p outside") and p_high_end > p_max)):
+        why = "it fell below p = 0" if high.startswith("p outside") else high
+        notes.append(f"the traced curve's far end stopped at V = {pts.rows[-1]['V']:.6g} ({why}); states on its "
+                     f"continuation beyond that point are not resolved")
     return "; ".join(notes)
 
 

@@ -252,3 +252,12 @@ def test_voltage_fold_of_a_fixed_air_ramp_is_solved_for():
         _, ph = phi_at_volume(prob, f.q, f.phi, f.V + dV)
         assert ph < f.phi
     assert snap.state_after["V"] > f.V + 1.0  # it snaps to a larger balloon
+
+
+def test_search_says_when_the_curve_leaves_the_range_it_can_decide():
+    """phi = 0.25: past its last fold the traced curve (a non-convex branch of Morse index 1) falls below
+    p = 0, where it is not followed: the search lists the two crossings at p = 1e-3 and says it cannot rule
+    out more beyond that end, instead of passing the list off as complete."""
+    found = search_equilibria(HYPER, Grid.graded(40), 0.25, 1e-3)
+    assert [s["morse_index"] for s in found.states] == [1, 0]
+    assert "not resolved" in found.undecided and "below p = 0" in found.undecided
