@@ -130,7 +130,7 @@ def _low_end(arc: PressureArc, out: CurvePoints, q, p, t, s_total, p_min: float,
     """Continue the curve from (q, p) down to exactly p_min in geometric pressure steps (natural
     continuation): towards the flat state the arclength corrector meets the singular flat membrane, while
     the pressure-controlled Newton from the Foeppl-Hencky scaling of the previous state (pole height ~ p^(1/3),
-    docs/numerics.md) converges. Appends the points and sets the stop reason."""
+    README, Folds and all equilibria) converges. Appends the points and sets the stop reason."""
     n = arc.n
     grid = arc.prob.membrane.grid
     while p > p_min:
@@ -170,7 +170,7 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
     ``turn_max`` radians over it and (b) the trapezoidal defect of p, |dp - ds (t_p0 + t_p1) / 2|, is at most
     ``p_defect`` (p is the integral of t_p along the arc, so the defect is the part of p's variation that the end
     tangents do not explain: a fold pair hidden inside the step shows there as a defect of the size of the
-    pair's pressure excursion, and is then resolved by smaller steps; docs/numerics.md). A fold is where t_p
+    pair's pressure excursion, and is then resolved by smaller steps; README, Folds and all equilibria). A fold is where t_p
     changes sign between two accepted points; it is located by Brent's method on the arclength of that step.
     Stops at V_max, p_max, V_min, p_min (the last point then lies exactly at p_min), the lock fraction, a slack
     state (sigma1 <= 0) or after max_points."""
@@ -205,7 +205,7 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
             turn = float(np.arccos(np.clip(arc.wq * t[:n] @ t_new[:n] + t[n] * t_new[n], -1.0, 1.0)))
             defect = abs((sol.p - p) - 0.5 * ds * (t[n] + t_new[n]))
             if turn > turn_max or defect > p_defect:
-                # the step's error estimates are O(ds^2) (turn) and O(ds^3) (defect): shrink to meet both
+                # the turn grows like ds (curvature x ds), the defect like ds^3: shrink to meet both
                 ratio = max(turn / turn_max, (defect / p_defect) ** (1.0 / 3.0))
                 ds *= max(0.1, min(0.5, 0.8 / ratio))
                 continue

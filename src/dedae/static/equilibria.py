@@ -220,7 +220,7 @@ def _crossings(mem: Membrane, phi: float, pts: CurvePoints, p: float) -> list:
 def search_equilibria(material: Material, grid: Grid, phi: float, p: float, p_max: float = 2.5,
                       V_max: float = np.inf) -> EquilibriumSearch:
     """Every equilibrium at (p, phi) under pressure control: the crossings of the traced p-V curve with p, each
-    located by Brent on the curve's arclength and solved by Newton (docs/numerics.md), with what could not be decided.
+    located by Brent on the curve's arclength and solved by Newton (README, Folds and all equilibria), with what could not be decided.
     The curve is traced from min(p/2, 5e-7) (its low end) to V_max, once per (material, grid, phi, p_max,
     V_max) in a process (a few curves are kept: a scan over p traces once); each state has V, p, phi, pole_stretch, convex,
     morse_index, stable, slack and the shape x, z."""
