@@ -254,7 +254,9 @@ def cmd_info(args) -> int:
              "  final: " + ", ".join(f"{k} = {_fmt(f[k])}" for k in ("t", "V", "p", "phi", "pole_stretch")),
              f"  outputs: {len(d['samples']['t'])}"]
     if d["curve"] is not None:
-        lines.append(f"  curve: {len(d['curve']['V'])} points")
+        folds = [e for e in d["events"] if e["kind"] == "fold"]
+        lines.append(f"  curve: {len(d['curve']['V'])} points"
+                     + (f", {len(folds)} pressure folds (listed with the events)" if folds else ""))
     lines.append(f"  events: {len(d['events'])}")
     for e in d["events"]:
         rest = ", ".join(f"{k} = {_fmt(v)}" for k, v in e.items() if k not in ("kind", "t", "phi"))
@@ -292,11 +294,13 @@ def cmd_equilibria(args) -> int:
     _check_num("--cells", cells, 4, MAX_CELLS, allowed=f"an integer in [4, {MAX_CELLS}]")
 
     analyses = _lazy("dedae.analyses.equilibria", "the solvers")
-    eqs = analyses.equilibria(phi=args.phi, p=args.p, k=k, jlim=jlim, limit=args.limit, cells=cells)
-    eqs = sorted(eqs, key=lambda e: e["V"])
+    answer = analyses.search(phi=args.phi, p=args.p, k=k, jlim=jlim, limit=args.limit, cells=cells)
+    eqs = sorted(answer.states, key=lambda e: e["V"])
     if args.json:
         from dedae.io.archive import json_safe
-        print(json.dumps(json_safe(eqs), allow_nan=False))
+        # an incomplete answer says so in its last row rather than passing for a complete list
+        rows = eqs + ([{"undecided": answer.undecided}] if answer.undecided else [])
+        print(json.dumps(json_safe(rows), allow_nan=False))
         return EXIT_OK
     cols = ("V", "p", "phi", "pole_stretch", "convex", "morse_index", "stable")
     print(f"{len(eqs)} equilibri{'um' if len(eqs) == 1 else 'a'} at p = {args.p:g}, phi = {args.phi:g} "
@@ -307,6 +311,8 @@ def cmd_equilibria(args) -> int:
         print("  ".join(c.rjust(w[i]) for i, c in enumerate(cols)))
         for r in rows:
             print("  ".join(x.rjust(w[i]) for i, x in enumerate(r)))
+    if answer.undecided:
+        print(f"undecided: {answer.undecided}")
     return EXIT_OK
 
 

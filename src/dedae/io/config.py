@@ -541,7 +541,8 @@ SCHEMA: dict[str, Key] = {
     "curve.p_max": Key(_pos(), PRESSURE, "a traced curve ends above this pressure"),
     "curve.V_max": Key(_pos(), VOLUME, "a traced curve ends above this volume"),
     "curve.points": Key(num(2, 10_000_000, allowed="an integer >= 2", integer=True), NONE,
-                        "the most points a traced curve keeps"),
+                        "states a traced curve stores, equally spaced in arclength (its pressure folds are "
+                        "added at their solved-for places)"),
     "time.t_end": Key(_pos(), TIME, "end of a transient run"),
     "time.outputs": Key(_outputs, "count, or times in t_v",
                         "stored output times: a count (uniform from 0 to time.t_end, both included) or a list of "

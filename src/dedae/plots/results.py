@@ -39,6 +39,7 @@ __all__ = [
     "plot_volume_voltage",
     "plot_pv_curves",
     "draw_pv_curves",
+    "fold_marks",
     "plot_equilibrium_shapes",
     "plot_result",
     "plot_archive",
@@ -465,6 +466,16 @@ def plot_volume_voltage(results, path=None, labels=None, *, ax=None, dpi=None):
     return finish(fig, owned, path, dpi)
 
 
+def fold_marks(result) -> list[dict]:
+    """The pressure folds of a curve result (its 'fold' events): V, p and whether each is a maximum."""
+    out = []
+    for e in getattr(result, "events", ()) or ():
+        if e.kind == "fold" and "V" in e.data and "p" in e.data:
+            out.append({"V": float(e.data["V"]), "p": float(e.data["p"]),
+                        "maximum": e.data.get("extremum") == "maximum"})
+    return out
+
+
 def _run_label(result) -> str:
     """A legend entry for one run in words: its ramp rate, or what kind of path it is."""
     cfg = getattr(result, "config", None)
@@ -487,21 +498,23 @@ def _mark_critical(ax, result, color) -> None:
             label=rf"critical voltage {SYM_PHI}$_c$ = {float(phi_c):.4f} ({how})")
 
 
-def plot_pv_curves(curves, path=None, gas_lines=(), xlim=None, ylim=None, *, ax=None, dpi=None):
+def plot_pv_curves(curves, path=None, gas_lines=(), xlim=None, ylim=None, folds=None, *, ax=None, dpi=None):
     """p against V (figs. 4, 6, 8): stable parts solid, unstable dashed (Curve.stable), slack points omitted;
     gas-law lines p = C/(V+Vc) - p_atm dotted.
 
     ``curves``: list of (Curve or Curve-like dict, label); a bare Curve/dict (with optional 'label') also works.
     ``gas_lines``: dicts with Vc, C, p_atm (and an optional label).  ``xlim``, ``ylim``: fixed axis ranges
-    (default: the curves' data range). Returns the Figure.
+    (default: the curves' data range). ``folds``: per curve, its pressure folds (:func:`fold_marks`), marked
+    at their solved-for places. Returns the Figure.
     """
     fig, axes, owned = on_axes(ax, figsize=(6.4, 4.8))
-    draw_pv_curves(axes[0, 0], curves, gas_lines, xlim=xlim, ylim=ylim)
+    draw_pv_curves(axes[0, 0], curves, gas_lines, xlim=xlim, ylim=ylim, folds=folds)
     return finish(fig, owned, path, dpi)
 
 
-def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) -> int:
-    """The p-V drawing of :func:`plot_pv_curves` on an existing axes; returns the number of curves drawn."""
+def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None, folds=None) -> int:
+    """The p-V drawing of :func:`plot_pv_curves` on an existing axes; returns the number of curves drawn.
+    ``folds`` (one list per curve, or None): pressure maxima marked ^, minima v, in the curve's colour."""
     items = []
     for c in curves or ():
         if isinstance(c, tuple) and len(c) == 2:
@@ -545,6 +558,10 @@ def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) 
             first = False
         if not first:
             drawn += 1
+        marks = folds[k] if folds is not None and k < len(folds) else ()
+        for j, f in enumerate(marks or ()):
+            ax.plot([f["V"]], [f["p"]], ls="none", marker="^" if f["maximum"] else "v", ms=5, mfc="none",
+                    color=cols[k % len(cols)])
     if not drawn:
         no_data(ax, "no curve")
     else:
@@ -559,6 +576,8 @@ def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None) 
         if "--" in styles:  # style key, only when both kinds are drawn: solid stable, dashed unstable
             ax.plot([], [], color="0.3", ls="-", label="stable")
             ax.plot([], [], color="0.3", ls="--", label="unstable")
+        if any(folds or ()):
+            ax.plot([], [], color="0.3", ls="none", marker="^", mfc="none", label="pressure max / min (v)")
         _legend(ax, fontsize="x-small")
     ax.set_xlabel(LABEL_V)
     ax.set_ylabel(LABEL_P)
@@ -717,9 +736,10 @@ def plot_result(result, outdir, file_format: str = "png", dpi: int | None = None
         written.append(keep(plot_volume_voltage([result]), "volume_voltage"))
         written.append(keep(plot_shapes(result), "shapes"))
     elif analysis == "curve":
-        curves = []
+        curves, folds = [], []
         if result.curve is not None:
             curves.append((result.curve, _curve_label(result)))
+            folds.append(fold_marks(result))
         for k, c in enumerate(info.get("curves") or ()):
             lab = c.get("label") if isinstance(c, dict) else getattr(c, "label", None)
             curves.append((c, lab if lab is not None else f"curve {k + 2}"))
@@ -727,7 +747,8 @@ def plot_result(result, outdir, file_format: str = "png", dpi: int | None = None
             V, p = scalar(result, "V"), scalar(result, "p")
             if V is not None and p is not None:
                 curves.append(({"V": V, "p": p}, "equilibrium curve"))
-        written.append(keep(plot_pv_curves(curves, gas_lines=info.get("gas_lines") or ()), "pv_curves"))
+        written.append(keep(plot_pv_curves(curves, gas_lines=info.get("gas_lines") or (),
+                                              folds=folds), "pv_curves"))
         if info.get("shapes"):
             written.append(keep(plot_equilibrium_shapes(info["shapes"]), "equilibrium_shapes"))
     else:
