@@ -24,7 +24,7 @@ import types
 
 import pytest
 import yaml
-from hypothesis import HealthCheck, Phase, given, settings
+from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
 from dedae.io import archive
@@ -213,6 +213,7 @@ def test_dedae_run_on_any_file_exits_0_1_or_2(fake_api, doc):
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(key=st.sampled_from(LEAVES), value=values)
+@example(key="material.branches", value=[{'"': None}])  # an odd key inside a branch is shown quoted too
 def test_dedae_run_set_override_exits_0_or_2(fake_api, key, value):
     text = yaml.safe_dump(value, default_flow_style=True, allow_unicode=True).strip()
     if text.endswith("..."):

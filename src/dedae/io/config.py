@@ -420,7 +420,7 @@ def _branches(key, v, data=None):
             if k not in checks:
                 close = difflib.get_close_matches(str(k), list(checks), n=1)
                 hint = f" (did you mean {bkey}.{close[0]}?)" if close else ""
-                raise ConfigError(f"{bkey}.{k}", f"unknown key{hint}", "share, jlim, tau")
+                raise ConfigError(_key_text(f"{bkey}.{k}"), f"unknown key{hint}", "share, jlim, tau")
         entry = {}
         for k, check in checks.items():
             if k not in b:
