@@ -112,13 +112,18 @@ def mutations(draw):
 
 
 def _as_yaml_reads(key: str) -> str:
-    """The key as the config's YAML reader sees it (1e-6 and 0E0 are floats there)."""
+    """The key as the config's YAML reader sees it (1e-6 and 0E0 are floats there), part by part for a
+    nested key (air.0E0 reaches the config as air.0.0)."""
     from dedae.io.config import ConfigError, parse_yaml
 
-    try:
-        return str(parse_yaml(key))
-    except ConfigError:
-        return key
+    def one(part):
+        try:
+            return str(parse_yaml(part))
+        except ConfigError:
+            return part
+
+    head, dot, last = key.rpartition(".")
+    return one(key) if not dot else f"{head}.{one(last)}"
 
 
 def _named(err_key: str, allowed_keys: set) -> bool:
@@ -200,6 +205,7 @@ documents = st.one_of(
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(documents)
+@example((b"air:\n  0E0: null\nnumerics:\n  cells: 10\n", {"air.0E0"}))  # a nested key YAML reads as a float
 def test_dedae_run_on_any_file_exits_0_1_or_2(fake_api, doc):
     data, keys = doc
     with tempfile.TemporaryDirectory() as d:
