@@ -6,6 +6,12 @@ import os
 import sys
 
 import pytest
+from hypothesis import settings
+
+# CI runs the fuzzers on a fixed sequence of examples (a red CI then means a change broke something, not a new
+# random draw); a developer's `make test` draws new examples every run and keeps exploring
+settings.register_profile("ci", derandomize=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 
