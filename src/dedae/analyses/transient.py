@@ -9,7 +9,7 @@ through the run's :class:`~dedae.analyses.observer.Observer`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -21,15 +21,16 @@ from dedae.analyses.quasistatic import run_quasistatic
 from dedae.analyses.recorder import Recorder, gas_info, zero_dashpots
 from dedae.analyses.result import Event, Result
 from dedae.discrete.membrane import Membrane
-from dedae.model.material import InadmissibleState
-from dedae.static.continuation import fold_by_extrapolation, follow_voltage
-from dedae.static.descent import land
+from dedae.model.material import InadmissibleState, dashpot_rates
+from dedae.static.continuation import follow_voltage
+from dedae.static.descent import descend
 from dedae.static.errors import NoConvergence
 from dedae.static.newton import polish
 from dedae.static.problem import EquilibriumProblem
 from dedae.static.stability import equilibrium_state
 from dedae.transient import events as ev
 from dedae.transient.dae import BalloonDAE
+from dedae.transient.fold import arclength_leg
 from dedae.transient.segment import EventFunction, Segment, Step
 
 #: an IDA failure with min sigma1 below this fraction of max sigma1 is the slack event (IDA stalls at its edge)
@@ -49,8 +50,9 @@ class RunState:
     z2: np.ndarray
     p: float
     next_output: int = 0
-    before_start: np.ndarray | None = None
+    sides: ev.CrossingSides = field(default_factory=ev.CrossingSides)
     fold_fraction: float = FOLD_FRACTION
+    past_fold: float = 0.0  # how far past a located fold the landing's dashpots are taken (0: the default)
 
 
 def run_transient(scene, observer: Observer = SILENT) -> Result:
@@ -146,7 +148,7 @@ class TransientRun:
         yp0 = dae.consistent_yp(s.t, y0)
         vals0, lam0, ct0 = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, self.voltage(s.t), self.settings)
         # IDA only sees crossings inside a segment: one made by the switch-on or by a jump is checked here
-        ended = self.on_state_events(ev.crossed(s.before_start, vals0), ct0)
+        ended = self.on_state_events(s.sides.update(vals0), ct0)
         if ended is not None:
             return ended
         self.settings.fold_threshold = s.fold_fraction * max(lam0, 0.0)
@@ -185,7 +187,7 @@ class TransientRun:
                     return None
                 continue
             _, lam, ct = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, self.voltage(s.t), self.settings)
-            ended = self.on_state_events(step.fired, ct)
+            ended = self.on_state_events(s.sides.accept(step.fired), ct)
             if ended is not None:
                 return ended
             if step.fired[ev.FOLD] != 0:
@@ -262,40 +264,128 @@ class TransientRun:
         return self.end(f"failed: IDA: {step.message} at t = {step.t:.6g}")
 
     def on_fold(self, step: Step, segment: Segment, lam: float) -> Result | None:
-        """The indicator fell to its threshold (``lam`` at the step): extrapolate the fold time from its
-        square-root law, land at frozen dashpots and restart from the landed state (None), or end the run."""
-        s, rec, scene = self.state, self.rec, self.scene
-        history = segment.events.history
-        past = [(a, b) for a, b in history if a < s.t - 1e-12 * max(1.0, s.t) and np.isfinite(b)]
-        t_fold = fold_by_extrapolation([past[-1][0], s.t], [past[-1][1], lam]) if past else s.t
-        t_fold = min(max(t_fold, s.t), scene.t_end)
-        layout = self.dae.layout
-        dt = (t_fold - s.t) * 1.02 + 1e-9 * max(1.0, s.t)
-        zf1 = s.z1 + step.yp[layout.zeta1].reshape(s.z1.shape) * dt
-        zf2 = s.z2 + step.yp[layout.zeta2].reshape(s.z2.shape) * dt
-        tj = s.t + dt
+        """The indicator fell to its threshold (``lam`` at the step): follow the trajectory in arclength
+        (:func:`dedae.transient.fold.arclength_leg`) to the fold, where dt/ds changes sign, or to the end of
+        the leg without one; at a fold land at frozen dashpots just past it and restart from the landed state
+        (None), or end the run."""
+        s, rec, scene, dae = self.state, self.rec, self.scene, self.dae
+        t_stop = min([scene.t_end] + [b for b in self.voltage.breakpoints() if b > s.t * (1 + 1e-14)])
+        recovered_at = 2.0 * max(lam, self.settings.fold_threshold, 1e-12)
+        leg = arclength_leg(dae, s.t, dae.pack(s.q, s.z1, s.z2, s.p), scene.rtol, scene.atol, t_stop,
+                            self.leg_indicator, recovered_at, self.leg_state_values)
+        rec.leg_evaluations = getattr(rec, "leg_evaluations", 0) + leg.evaluations
+        if leg.reason == "failed" and not leg.t > s.t:
+            self.store()
+            return self.end(f"failed: arclength leg at t = {s.t:.6g}: {leg.message}")
+        t_leg = leg.t
+        self.store_leg_outputs(leg, t_leg)
+        if leg.reason != "fold":
+            # no fold on this leg: go on in t from where it ended (a state event there is recorded first)
+            self.set_state(t_leg, leg.y)
+            if leg.reason == "event":
+                after = self.leg_values_past(leg)
+                ended = self.on_state_events(s.sides.update(after), self.cells_at(s.t, s.q, s.z1, s.z2))
+                if ended is not None:
+                    return ended
+            return None
+        return self.land_past_fold(leg)
+
+    def land_past_fold(self, leg) -> Result | None:
+        """Land from the fold state (``leg`` ended at dt/ds = 0) just past it, along the leg's tangent (the
+        null vector of the Hessian, downhill once the stable state is gone); a landing on the branch the run was
+        on (descending from it at the dashpot state just before the fold returns to that branch's state)
+        is no snap-through: the run goes on from it."""
+        s, rec, scene, dae = self.state, self.rec, self.scene, self.dae
+        qf, zf1, zf2 = (np.array(a) for a in dae.split(leg.y))
+        t_f = leg.t
+        # just past the fold, by a multiple of the fold time's error (~ rtol t); widened if a landing ever
+        # returns to the branch (a fold time a hair early)
+        s.past_fold = max(s.past_fold, scene.rtol * max(1.0, t_f))
+        dt = s.past_fold
+        ct = self.mem.cell_terms(qf, zf1, zf2, self.voltage(t_f), hessian=False)
+        r1, r2 = dashpot_rates(self.mem.material, ct.resp)
+        zj1, zj2 = zf1 + r1 * dt, zf2 + r2 * dt
+        tj = t_f + dt
         phij = self.voltage(tj)
-        frozen = EquilibriumProblem(self.mem, self.gas, phij, zf1, zf2)
+        frozen = EquilibriumProblem(self.mem, self.gas, phij, zj1, zj2)
+        mode = leg.tangent_y[: self.mem.n]
+        scale = 0.02 * max(1.0, np.sqrt(np.mean(qf ** 2))) / max(1e-300, np.sqrt(np.mean(mode ** 2)))
         try:
-            q_after = land(frozen, s.q, V_max=scene.runaway_V)
+            q_after = descend(frozen, qf, push=scale * mode, V_max=scene.runaway_V, max_iter=10000).q
         except (NoConvergence, InadmissibleState) as exc:
+            self.set_state(t_f, leg.y)
             self.store()
             kind, status = no_landing(exc, scene)
-            rec.events.append(Event(kind, t_fold, phij, {"reason": str(exc)}))
+            rec.events.append(Event(kind, t_f, self.voltage(t_f), {"reason": str(exc)}))
             return self.end(status)
-        st_b, st_a = equilibrium_state(frozen, s.q), equilibrium_state(frozen, q_after)
-        if abs(st_a["V"] - st_b["V"]) < 1e-3 * max(1.0, st_b["V"]) or st_a["potential"] > st_b["potential"]:
-            # not past the fold yet: go on with a tighter threshold from here
-            s.fold_fraction *= 0.2
-            if s.fold_fraction < 1e-7:
-                s.fold_fraction = 0.0
+        if self.on_same_branch(leg, q_after):
+            s.past_fold *= 10.0
+            self.set_state(tj, dae.pack(q_after, zj1, zj2, float(self.gas.pressure(self.mem.volume(q_after)))))
             return None
-        s.before_start = ev.event_values(self.mem, self.gas, s.q, zf1, zf2, phij, self.settings)[0]
-        rec.record_snap(t_fold, phij, s.q, q_after, zf1, zf2, st_b, st_a)
+        st_b, st_a = equilibrium_state(frozen, qf), equilibrium_state(frozen, q_after)
+        rec.record_snap(t_f, self.voltage(t_f), qf, q_after, zj1, zj2, st_b, st_a)
+        s.past_fold = 0.0
         s.fold_fraction = FOLD_FRACTION
         if scene.snap == "stop":
+            self.set_state(t_f, leg.y)
             return self.end("stopped: snap_through")
-        s.q, s.z1, s.z2, s.p, s.t = q_after, zf1, zf2, st_a["p"], tj
+        s.q, s.z1, s.z2, s.p, s.t = q_after, zj1, zj2, st_a["p"], tj
         while s.next_output < len(self.outputs) and self.outputs[s.next_output] < s.t:
-            s.next_output += 1  # outputs inside the (tiny) extrapolated interval are covered by the jump states
+            s.next_output += 1  # outputs inside the (tiny) interval past the fold are covered by the jump states
         return None
+
+    def on_same_branch(self, leg, q_after) -> bool:
+        """Whether the landing is the state of the branch the run was on: descending from it at the dashpot
+        state shortly before the fold (where that branch's stable state is the leg's point) ends there.
+        Two distinct minima are separated by a barrier; one minimum reached from both is the same branch."""
+        qb, zb1, zb2 = (np.array(a) for a in self.dae.split(leg.y_before))
+        before = EquilibriumProblem(self.mem, self.gas, self.voltage(leg.t_before), zb1, zb2)
+        try:
+            q_back = descend(before, q_after, V_max=self.scene.runaway_V, max_iter=10000).q
+        except (NoConvergence, InadmissibleState):
+            return False
+        Vb = self.mem.volume(qb)
+        return abs(self.mem.volume(q_back) - Vb) <= 1e-6 * max(1.0, abs(Vb))
+
+    # ------------------------------------------------------------------------------------------- leg helpers
+    def set_state(self, t: float, y) -> None:
+        s = self.state
+        s.t = float(t)
+        s.q, s.z1, s.z2 = (np.array(a) for a in self.dae.split(np.asarray(y)))
+        s.p = self.dae.pressure_of(s.t, np.asarray(y))
+
+    def leg_indicator(self, t: float, y) -> float:
+        q, z1, z2 = self.dae.split(y)
+        return ev.event_values(self.mem, self.gas, q, z1, z2, self.voltage(t), self.settings)[1]
+
+    def leg_state_values(self, t: float, y) -> np.ndarray:
+        q, z1, z2 = self.dae.split(y)
+        vals = ev.event_values(self.mem, self.gas, q, z1, z2, self.voltage(t), self.settings,
+                               with_indicator=False)[0]
+        return vals[list(ev.STATE_EVENTS)]
+
+    def leg_values_past(self, leg) -> np.ndarray:
+        """The state-event values a hair past the leg's end (its end is the root of one of them)."""
+        Y = leg.path(leg.s_end * (1 + 1e-6) + 1e-12)
+        full = np.full(ev.N_EVENTS, np.nan)
+        full[list(ev.STATE_EVENTS)] = self.leg_state_values(float(Y[-1]), Y[:-1])
+        return full
+
+    def cells_at(self, t, q, z1, z2):
+        return EquilibriumProblem(self.mem, self.gas, self.voltage(t), z1, z2).terms(q, hessian=False).cells
+
+    def store_leg_outputs(self, leg, t_leg: float) -> None:
+        """The output times inside the leg (t rises along it up to its end): each at the arclength where the
+        leg passes it, re-solved onto the equilibrium."""
+        from scipy.optimize import brentq
+
+        s, rec, voltage, outputs = self.state, self.rec, self.voltage, self.outputs
+        while s.next_output < len(outputs) and outputs[s.next_output] <= t_leg:
+            t_out = float(outputs[s.next_output])
+            if t_out > s.t:
+                sigma = brentq(lambda x: leg.path(x)[-1] - t_out, 0.0, leg.s_end, xtol=1e-14)
+                y = leg.path(sigma)[:-1]
+                qi, a1, a2 = (np.array(a) for a in self.dae.split(y))
+                qi = polish(EquilibriumProblem(self.mem, self.gas, voltage(t_out), a1, a2), qi)
+                rec.store(t_out, qi, a1, a2, float(self.gas.pressure(self.mem.volume(qi))), voltage(t_out))
+            s.next_output += 1

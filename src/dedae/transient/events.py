@@ -110,19 +110,47 @@ def event_values(membrane, gas, q, z1, z2, phi, settings: EventSettings, out=Non
     return out, lam, ct
 
 
-def crossed(before, after) -> np.ndarray:
-    """The state events (hoop, breakdown, lock, slack) crossed between two states, as IDA's i_events
-    would report them (-1 falling, +1 rising). ``before`` None means the run's start: an event counts
-    when the state is already past it. The fold is never reported here: its indicator restarts."""
-    fired = np.zeros(N_EVENTS)
-    after = np.asarray(after)
-    prev = np.full(N_EVENTS, np.nan) if before is None else np.asarray(before)
-    for k in (HOOP, BREAKDOWN, LOCK, SLACK):
-        if not np.isfinite(after[k]):
-            continue
-        start = prev[k] if np.isfinite(prev[k]) else (1.0 if DIRECTIONS[k] <= 0 else -1.0)
-        if start > 0 >= after[k] and DIRECTIONS[k] <= 0:
-            fired[k] = -1
-        elif start <= 0 < after[k] and DIRECTIONS[k] >= 0:
-            fired[k] = 1
-    return fired
+STATE_EVENTS = (HOOP, BREAKDOWN, LOCK, SLACK)
+#: a state-event value this close to zero keeps the side it was on: a restart at (or a hair from) the root IDA
+#: just reported is no new crossing
+SIDE_TOL = 1e-10
+
+
+class CrossingSides:
+    """Which side of zero each state event's value is on, as far as the run has recorded it: a crossing is
+    recorded once, and a new one only after a real sign change back (docs/numerics.md, events).
+
+    The side starts on the "not yet past" side of each event (a state past it at the run's start counts as a
+    crossing); it follows IDA's reported roots and the values at each restart (after a jump or an arclength
+    leg), and :meth:`update` returns the crossings that are new as IDA's i_events would (-1 falling, +1 rising),
+    only those of the event's watched direction."""
+
+    def __init__(self):
+        self.side = np.array([1.0 if d <= 0 else -1.0 for d in DIRECTIONS])
+
+    def update(self, values) -> np.ndarray:
+        """The new crossings from the state-event values at a state (a restart, a leg's end)."""
+        fired = np.zeros(N_EVENTS)
+        values = np.asarray(values, dtype=float)
+        for k in STATE_EVENTS:
+            v = values[k]
+            if not np.isfinite(v) or abs(v) <= SIDE_TOL:
+                continue
+            self._move(k, 1.0 if v > 0 else -1.0, fired)
+        return fired
+
+    def accept(self, fired_by_ida) -> np.ndarray:
+        """IDA's reported roots, without those that repeat the side already recorded."""
+        fired = np.zeros(N_EVENTS)
+        for k in STATE_EVENTS:
+            c = fired_by_ida[k]
+            if c != 0:
+                self._move(k, 1.0 if c > 0 else -1.0, fired)
+        return fired
+
+    def _move(self, k: int, new: float, fired) -> None:
+        if new == self.side[k]:
+            return
+        self.side[k] = new
+        if (new < 0 and DIRECTIONS[k] <= 0) or (new > 0 and DIRECTIONS[k] >= 0):
+            fired[k] = new

@@ -1,0 +1,202 @@
+"""The fold of a transient run located exactly: a pseudo-arclength leg of the DAE through it.
+
+Near a fold of the frozen-dashpot equilibrium (the stable state ceases to exist: the Hessian of G, K + gamma u u^T,
+turns singular, docs/numerics.md) the DAE's shape varies like sqrt(t_f - t): q'(t) is unbounded and IDA, in t,
+can only approach the fold. In its arclength s the same trajectory is smooth through the fold. With the DAE's
+algebraic rows E(q, p, zeta, t) = 0 (force balance, paper 2.5-2.6, and the gas law 2.19) and its dashpots
+zeta' = r(q, zeta) (paper 2.12-2.14) the leg integrates the ODE
+
+    E_a a_s + (E_zeta r + E_t) t_s = 0,     zeta_s = r t_s,     t_s^2 + |q_s|_M^2 = 1,
+
+a = (q, p) the algebraic unknowns and |.|_M the reference-area weighted mean square. (a_s, t_s) is the null vector
+of the rectangular Jacobian [E_a, E_zeta r + E_t], which has full rank at a fold (E_a is singular there, the
+dashpots' push is not in its range), so the tangent is regular. The fold is the zero of t_s (falling), found by
+root finding on the integrator's dense output, i.e. to the integration tolerance; a small drift off E = 0 is
+pulled back by a Newton correction term in the right-hand side (its rate ``RELAX`` per unit arclength).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.integrate import solve_ivp
+
+from dedae.model.material import InadmissibleState, dashpot_rates
+from dedae.transient.dae import BalloonDAE
+
+#: the Newton correction's rate per unit arclength: drift off E = 0 decays like exp(-RELAX s / leg length)
+RELAX = 20.0
+
+
+@dataclass(frozen=True)
+class LegEnd:
+    """Where an arclength leg ended: ``reason`` ("fold": dt/ds fell through zero; "recovered": the indicator rose
+    back, no fold; "event": a state event's value changed sign; "stop": the end time or a breakpoint of the
+    voltage program; "failed": the integrator failed, ``message`` says why), the DAE state ``y`` at time ``t``,
+    the unit tangent (``tangent_y``, ``tangent_t``) there, the last point before it on the leg (``y_before``,
+    ``t_before``: the stable branch just before a fold) and the leg's dense output (``path``: s -> [y, t])."""
+
+    reason: str
+    t: float
+    y: np.ndarray
+    tangent_y: np.ndarray
+    tangent_t: float
+    t_before: float
+    y_before: np.ndarray
+    path: object
+    s_end: float
+    evaluations: int
+    message: str = ""
+
+
+class _LegFailed(RuntimeError):
+    """The leg's right-hand side could not be evaluated (an inadmissible state, a singular system)."""
+
+
+class ArclengthLeg:
+    """The DAE of a run as an ODE in arclength (module docstring): tangent, correction, events."""
+
+    def __init__(self, dae: BalloonDAE):
+        self.dae = dae
+        L = dae.layout
+        self.alg = L.algebraic
+        self.dif = np.r_[np.arange(L.zeta1.start, L.zeta1.stop), np.arange(L.zeta2.start, L.zeta2.stop)]
+        mass = dae.membrane.mass
+        self.w = mass / np.sum(mass)  # |q_s|_M^2 = sum w q_s^2: the area-weighted mean square
+        self.orient = None  # the last tangent: borders the system (any row not orthogonal to the tangent works)
+        self.evaluations = 0
+        self._cache = (None, None)
+
+    def tangent(self, Y):
+        """(unit tangent dY/ds, the Newton correction) at Y = [y, t]."""
+        key = Y.tobytes()
+        if self._cache[0] == key:
+            return self._cache[1]
+        dae, alg, dif = self.dae, self.alg, self.dif
+        L = dae.layout
+        y, t = Y[:-1], float(Y[-1])
+        n_s = L.n_shape
+        q, z1, z2 = dae.split(y)
+        ct = dae.membrane.cell_terms(q, z1, z2, dae.voltage(t), hessian=False)
+        if np.any(~np.isfinite(ct.grad)):
+            raise InadmissibleState("Gent lock or non-positive stretch on the arclength leg")
+        r1, r2 = dashpot_rates(dae.membrane.material, ct.resp)
+        r = np.concatenate([r1.ravel(), r2.ravel()])
+        J = dae.jacobian_matrix(t, y, 0.0).tocsr()
+        Jaa = J[alg][:, alg]
+        b = J[alg][:, dif] @ r  # the dashpots' push on the balance
+        b[:n_s] += dae.membrane.electric_gradient(q, dae.voltage(t)) * dae.voltage.rate_at(t)
+        res = np.zeros(L.size)
+        dae.residual(t, y, np.zeros(L.size), res)
+        E = res[alg]
+        na = len(alg)
+        if self.orient is None:
+            row = np.zeros(na + 1)
+            row[-1] = 1.0
+        else:
+            row = self.orient
+        A = sp.bmat([[Jaa, sp.csc_matrix(b[:, None])], [sp.csr_matrix(row[None, :na]), sp.csr_matrix([[row[na]]])]], format="csc")
+        lu = spla.splu(A)
+        rhs = np.zeros(na + 1)
+        rhs[-1] = 1.0
+        ta = lu.solve(rhs)
+        corr = lu.solve(np.concatenate([-E, [0.0]]))
+        norm = np.sqrt(ta[-1] ** 2 + float(self.w @ ta[:n_s] ** 2))
+        ta /= norm
+        self.orient = ta * np.concatenate([np.ones(na), [1.0]])
+        dY = np.zeros(L.size + 1)
+        dY[alg] = ta[:-1]
+        dY[dif] = r * ta[-1]
+        dY[-1] = ta[-1]
+        cY = np.zeros(L.size + 1)
+        cY[alg] = corr[:-1]
+        cY[dif] = r * corr[-1]  # the correction's time moves the dashpots with it, as the system it solved
+        cY[-1] = corr[-1]
+        self.evaluations += 1
+        self._cache = (key, (dY, cY))
+        return dY, cY
+
+
+def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_stop: float, indicator_of,
+                  recovered_at: float, state_values, s_max: float = 1.0) -> LegEnd:
+    """Integrate the run's DAE in arclength from the consistent state (t0, y0) until the fold (dt/ds falls
+    through zero), the indicator's recovery to ``recovered_at`` (no fold here), a sign change of one of the
+    ``state_values(t, y)`` (the state events), ``t_stop`` or the arclength ``s_max``.
+
+    ``indicator_of(t, y)`` is the snap-through indicator. The tolerances are the run's (the fold time's error is
+    the integrator's, of the order of rtol). The correction term's rate is scaled by the leg length s_max."""
+    leg = ArclengthLeg(dae)
+    Y0 = np.concatenate([np.asarray(y0, dtype=float), [t0]])
+    kappa = RELAX / s_max
+
+    def rhs(s, Y):
+        try:
+            dY, cY = leg.tangent(Y)
+        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError) as exc:
+            raise _LegFailed(str(exc)) from exc  # a NaN would make the integrator shrink its step for ever
+        return dY + kappa * cY
+
+    v0 = np.sign(state_values(t0, y0))
+
+    def fold(s, Y):
+        try:
+            return leg.tangent(Y)[0][-1]
+        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+            return np.nan
+
+    fold.terminal, fold.direction = True, -1
+
+    def recovered(s, Y):
+        try:
+            return indicator_of(float(Y[-1]), Y[:-1]) - recovered_at
+        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+            return np.nan
+
+    recovered.terminal, recovered.direction = True, 1
+
+    def stop(s, Y):
+        return Y[-1] - t_stop
+
+    stop.terminal, stop.direction = True, 1
+
+    def crossed(s, Y):
+        try:
+            v = state_values(float(Y[-1]), Y[:-1])
+        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+            return np.nan
+        # positive while every state-event value keeps its sign from the leg's start
+        return float(np.min(np.where(v0 != 0, v * v0, 1.0)))
+
+    crossed.terminal, crossed.direction = True, -1
+
+    atol_vec = np.full(len(Y0), atol)
+    try:
+        sol = solve_ivp(rhs, (0.0, s_max), Y0, method="RK45", rtol=rtol, atol=atol_vec, dense_output=True,
+                        events=[fold, recovered, stop, crossed])
+    except _LegFailed as exc:
+        return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
+                      np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, str(exc))
+    reasons = ("fold", "recovered", "stop", "event")
+    reason, s_end = "stop", float(sol.t[-1])
+    for name, te in zip(reasons, sol.t_events):
+        if len(te):
+            reason, s_end = name, float(te[0])
+            break
+    else:
+        if sol.status < 0:
+            reason = "failed"
+    Y = sol.sol(s_end) if sol.sol is not None and reason != "failed" else sol.y[:, -1]
+    if reason == "failed" and not np.all(np.isfinite(Y)):
+        Y = sol.y[:, -2] if sol.y.shape[1] > 1 else Y0
+    try:
+        dY = leg.tangent(Y)[0]
+    except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+        dY = np.zeros_like(Y)
+    # the last point before the end on the leg, on the branch the run was on (a fold's stable side)
+    s_b = s_end - 0.05 * max(s_end, 1e-300)
+    Yb = sol.sol(s_b) if sol.sol is not None and s_end > 0 else Y0
+    return LegEnd(reason, float(Y[-1]), np.array(Y[:-1]), dY[:-1], float(dY[-1]), float(Yb[-1]), np.array(Yb[:-1]),
+                  sol.sol, s_end, leg.evaluations, str(sol.message))
