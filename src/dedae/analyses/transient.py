@@ -25,7 +25,7 @@ from dedae.model.material import InadmissibleState, dashpot_rates
 from dedae.static.continuation import follow_voltage
 from dedae.static.descent import descend
 from dedae.static.errors import NoConvergence
-from dedae.static.newton import polish
+from dedae.static.newton import newton, polish
 from dedae.static.problem import EquilibriumProblem
 from dedae.static.stability import equilibrium_state
 from dedae.transient import events as ev
@@ -52,6 +52,7 @@ class RunState:
     next_output: int = 0
     sides: ev.CrossingSides = field(default_factory=ev.CrossingSides)
     fold_fraction: float = FOLD_FRACTION
+    rescued_at: float = -np.inf  # the time of the last IDA failure handed to an arclength leg
     past_fold: float = 0.0  # how far past a located fold the landing's dashpots are taken (0: the default)
 
 
@@ -250,9 +251,10 @@ class TransientRun:
                 return self.end(spec.stop_status)
         return None
 
-    def on_failure(self, step: Step) -> Result:
+    def on_failure(self, step: Step) -> Result | None:
         """IDA failed. Where the meridional tension vanishes the shape equations degenerate and IDA can fail just
-        before the slack event's zero: a failure at the edge of slack is that event."""
+        before the slack event's zero: a failure at the edge of slack is that event. Elsewhere, on a stable state,
+        the run goes on once from the last step by an arclength leg (None)."""
         s = self.state
         vals, _, ct = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, self.voltage(s.t), self.settings,
                                       with_indicator=False)
@@ -261,27 +263,38 @@ class TransientRun:
             fired = np.zeros(ev.N_EVENTS)
             fired[ev.SLACK] = -1
             return self.on_state_events(fired, ct)
+        lam = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, self.voltage(s.t), self.settings)[1]
+        if s.t > s.rescued_at and np.isfinite(lam) and lam > 0:
+            # IDA in t fails where q'(t) is large (near a fold, or a near-fold the leg has just passed): the
+            # arclength leg does not mind; from the same place twice it is a real failure
+            s.rescued_at = s.t
+            return self.on_fold(step, None, lam, recover_factor=8.0)
         return self.end(f"failed: IDA: {step.message} at t = {step.t:.6g}")
 
-    def on_fold(self, step: Step, segment: Segment, lam: float) -> Result | None:
+    def on_fold(self, step: Step, segment: Segment | None, lam: float, recover_factor: float = 2.0) -> Result | None:
         """The indicator fell to its threshold (``lam`` at the step): follow the trajectory in arclength
         (:func:`dedae.transient.fold.arclength_leg`) to the fold, where dt/ds changes sign, or to the end of
         the leg without one; at a fold land at frozen dashpots just past it and restart from the landed state
         (None), or end the run."""
         s, rec, scene, dae = self.state, self.rec, self.scene, self.dae
         t_stop = min([scene.t_end] + [b for b in self.voltage.breakpoints() if b > s.t * (1 + 1e-14)])
-        recovered_at = 2.0 * max(lam, self.settings.fold_threshold, 1e-12)
+        recovered_at = recover_factor * max(lam, self.settings.fold_threshold, 1e-12)
         leg = arclength_leg(dae, s.t, dae.pack(s.q, s.z1, s.z2, s.p), scene.rtol, scene.atol, t_stop,
                             self.leg_indicator, recovered_at, self.leg_state_values)
-        rec.leg_evaluations = getattr(rec, "leg_evaluations", 0) + leg.evaluations
         if leg.reason == "failed" and not leg.t > s.t:
             self.store()
             return self.end(f"failed: arclength leg at t = {s.t:.6g}: {leg.message}")
         t_leg = leg.t
         self.store_leg_outputs(leg, t_leg)
         if leg.reason != "fold":
-            # no fold on this leg: go on in t from where it ended (a state event there is recorded first)
+            # no fold on this leg: go on in t from where it ended (a state event there is recorded first), the
+            # shape re-solved onto the equilibrium so that IDA's first step starts consistent
             self.set_state(t_leg, leg.y)
+            try:
+                s.q = newton(EquilibriumProblem(self.mem, self.gas, self.voltage(s.t), s.z1, s.z2), s.q)
+                s.p = float(self.gas.pressure(self.mem.volume(s.q)))
+            except (NoConvergence, InadmissibleState):
+                pass
             if leg.reason == "event":
                 after = self.leg_values_past(leg)
                 ended = self.on_state_events(s.sides.update(after), self.cells_at(s.t, s.q, s.z1, s.z2))

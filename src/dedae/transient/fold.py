@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
 
 from dedae.model.material import InadmissibleState, dashpot_rates
 from dedae.transient.dae import BalloonDAE
@@ -172,31 +172,77 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
 
     crossed.terminal, crossed.direction = True, -1
 
-    atol_vec = np.full(len(Y0), atol)
-    try:
-        sol = solve_ivp(rhs, (0.0, s_max), Y0, method="RK45", rtol=rtol, atol=atol_vec, dense_output=True,
-                        events=[fold, recovered, stop, crossed])
-    except _LegFailed as exc:
-        return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
-                      np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, str(exc))
-    reasons = ("fold", "recovered", "stop", "event")
-    reason, s_end = "stop", float(sol.t[-1])
-    for name, te in zip(reasons, sol.t_events):
-        if len(te):
-            reason, s_end = name, float(te[0])
+    events = ((fold, -1, "fold"), (recovered, 1, "recovered"), (stop, 1, "stop"), (crossed, -1, "event"))
+    path = _Path()
+    solver = _rk(rhs, 0.0, Y0, s_max, rtol, atol, None)
+    g_prev = [fn(0.0, Y0) for fn, _, _ in events]
+    reason, s_end, message = "stop", s_max, ""
+    while True:
+        s_old, Y_old = solver.t, solver.y.copy()
+        try:
+            solver.step()
+        except _LegFailed as exc:
+            # a trial stage left the admissible set: the same point again with a quarter of the step
+            h = 0.25 * float(getattr(solver, "h_abs", 0.0) or 0.0)
+            if not h > 1e-14 * max(1.0, s_old):
+                reason, s_end, message = "failed", s_old, str(exc)
+                break
+            solver = _rk(rhs, s_old, Y_old, s_max, rtol, atol, h)
+            continue
+        if solver.status == "failed":
+            reason, s_end, message = "failed", s_old, "the arclength integrator failed"
             break
-    else:
-        if sol.status < 0:
-            reason = "failed"
-    Y = sol.sol(s_end) if sol.sol is not None and reason != "failed" else sol.y[:, -1]
-    if reason == "failed" and not np.all(np.isfinite(Y)):
-        Y = sol.y[:, -2] if sol.y.shape[1] > 1 else Y0
+        dense = solver.dense_output()
+        path.add(s_old, solver.t, dense)
+        g_new = [fn(solver.t, solver.y) for fn, _, _ in events]
+        first = None
+        for k, (fn, direction, name) in enumerate(events):
+            a, b = g_prev[k], g_new[k]
+            if not (np.isfinite(a) and np.isfinite(b)):
+                continue
+            if (direction < 0 and a > 0 >= b) or (direction > 0 and a < 0 <= b):
+                root = brentq(lambda x: fn(x, dense(x)), s_old, solver.t, xtol=1e-15 * max(1.0, solver.t),
+                              rtol=4 * np.finfo(float).eps) if a != 0 else s_old
+                if first is None or root < first[0]:
+                    first = (root, name)
+        if first is not None:
+            s_end, reason = first
+            break
+        if solver.status == "finished":
+            s_end = solver.t
+            break
+        g_prev = g_new
+    if not path.pieces:
+        return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
+                      np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, message)
+    Y = path(s_end)
     try:
         dY = leg.tangent(Y)[0]
     except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
         dY = np.zeros_like(Y)
-    # the last point before the end on the leg, on the branch the run was on (a fold's stable side)
-    s_b = s_end - 0.05 * max(s_end, 1e-300)
-    Yb = sol.sol(s_b) if sol.sol is not None and s_end > 0 else Y0
+    # a point shortly before the end on the leg, on the branch the run was on (a fold's stable side)
+    Yb = path(0.95 * s_end)
     return LegEnd(reason, float(Y[-1]), np.array(Y[:-1]), dY[:-1], float(dY[-1]), float(Yb[-1]), np.array(Yb[:-1]),
-                  sol.sol, s_end, leg.evaluations, str(sol.message))
+                  path, s_end, leg.evaluations, message)
+
+
+def _rk(rhs, s0, Y0, s_max, rtol, atol, first_step):
+    from scipy.integrate import RK45
+
+    kw = {} if first_step is None else {"first_step": first_step}
+    return RK45(rhs, s0, Y0, s_max, rtol=rtol, atol=atol, **kw)
+
+
+class _Path:
+    """The leg's dense output, piece by piece (one per accepted step): s -> [y, t]."""
+
+    def __init__(self):
+        self.pieces = []
+
+    def add(self, s0, s1, dense) -> None:
+        self.pieces.append((s0, s1, dense))
+
+    def __call__(self, s: float) -> np.ndarray:
+        ends = [p[1] for p in self.pieces]
+        k = min(int(np.searchsorted(ends, s)), len(self.pieces) - 1)
+        return self.pieces[k][2](s)

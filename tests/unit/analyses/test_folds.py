@@ -1,0 +1,103 @@
+"""Snap-throughs of a transient run located at the fold (issue 13) and state events recorded once per crossing."""
+
+import numpy as np
+import pytest
+
+from dedae.io.config import load_config
+from dedae.studies.job import run_config
+from dedae.transient import events as ev
+from support import config_path
+
+#: fig. 7b, Vc = 5000: the fold from the independent references (finite differences through the fold in a
+#: pseudo-arclength, and shooting; they agree to 1e-7), and the volume the balloon snaps to
+FIG7_FOLD_T, FIG7_V_BEFORE, FIG7_V_AFTER = 4.41082, 5.812, 9.116
+
+
+def _run(name, cells, rtol, **extra):
+    import yaml
+
+    cfg = yaml.safe_load(open(config_path(name)))
+    cfg.setdefault("numerics", {}).update({"cells": cells, "rtol": rtol})
+    for key, value in extra.items():
+        cfg.setdefault(key, {}).update(value)
+    return run_config(load_config(cfg))
+
+
+def _snaps(res):
+    return [e for e in res.events if e.kind == "snap_through" and e.data.get("stage") is None]
+
+
+# ----------------------------------------------------------------------------- state events, once per crossing
+
+PAST = {ev.HOOP: -1.0, ev.SLACK: -1.0, ev.BREAKDOWN: 1.0, ev.LOCK: 1.0}  # the value's sign past the event
+
+
+@pytest.mark.parametrize("kind", [ev.HOOP, ev.SLACK, ev.BREAKDOWN, ev.LOCK],
+                         ids=["hoop_compression", "slack", "breakdown", "gent_lock"])
+def test_one_crossing_is_recorded_once(kind):
+    """IDA reports the root; a restart past it (after a jump or an arclength leg) and a second report of the same
+    root by IDA are no new crossings; a real sign change back and a new crossing are."""
+    sides = ev.CrossingSides()
+    past, before = PAST[kind], -PAST[kind]
+    values = np.full(ev.N_EVENTS, np.nan)
+    values[kind] = 0.3 * before
+    assert not np.any(sides.update(values))  # the run starts before the event
+    fired_by_ida = np.zeros(ev.N_EVENTS)
+    fired_by_ida[kind] = past
+    assert sides.accept(fired_by_ida)[kind] == past  # the crossing: recorded
+    values[kind] = 0.01 * past
+    assert not np.any(sides.update(values))  # a restart after a jump, still past it: nothing new
+    assert not np.any(sides.accept(fired_by_ida))  # IDA reporting the same side again: nothing new
+    values[kind] = 1e-13 * before  # a restart a hair from the root (roundoff): no sign change back
+    assert not np.any(sides.update(values))
+    values[kind] = 0.2 * before  # a real sign change back
+    back = sides.update(values)
+    assert back[kind] == (before if kind == ev.HOOP else 0.0)  # only hoop is watched both ways (hoop_release)
+    values[kind] = 0.1 * past  # crossed again (found at a restart): a new event
+    assert sides.update(values)[kind] == past
+
+
+def test_a_state_already_past_an_event_at_the_start_counts_once():
+    sides = ev.CrossingSides()
+    values = np.array([np.nan, -0.5, -1.0, -0.1, -2.0])  # hoop compressive, slack from the start
+    fired = sides.update(values)
+    assert fired[ev.HOOP] == -1 and fired[ev.SLACK] == -1 and fired[ev.BREAKDOWN] == 0 and fired[ev.LOCK] == 0
+    assert not np.any(sides.update(values))
+
+
+# ----------------------------------------------------------------------------- the fold of fig. 7, Vc = 5000
+
+def test_fig07_vc5000_one_snap_at_the_fold_converging_with_the_grid():
+    """One snap-through, from the fold (not the false early one at V = 5.26), at 40 and 80 cells; the fold time
+    and the volumes on either side converge at the discretisation's second order to the references' values
+    (Richardson from 40 and 80 cells within 1e-4 in t and 1e-3 in V)."""
+    found = {}
+    for cells in (40, 80):
+        res = _run("fig07_relax_fixed_vc5000", cells, 1e-5)
+        assert res.status == "complete"
+        (snap,) = _snaps(res)
+        found[cells] = (snap.t, snap.data["V_before"], snap.data["V_after"])
+        assert snap.data["V_before"] == pytest.approx(FIG7_V_BEFORE, abs=0.02)
+        assert snap.data["V_after"] == pytest.approx(FIG7_V_AFTER, abs=0.06)
+        assert snap.data["G_after"] < snap.data["G_before"]
+    rich = [(4 * b - a) / 3 for a, b in zip(found[40], found[80])]
+    assert rich[0] == pytest.approx(FIG7_FOLD_T, abs=1e-4)
+    assert rich[1] == pytest.approx(FIG7_V_BEFORE, abs=1e-3)
+    assert rich[2] == pytest.approx(FIG7_V_AFTER, abs=1e-3)
+
+
+@pytest.mark.hard
+@pytest.mark.parametrize("cells,rtol", [(200, 1e-5), (200, 1e-6), (400, 1e-6)])
+def test_fig07_vc5000_fine_grids_one_snap_within_the_references(cells, rtol):
+    res = _run("fig07_relax_fixed_vc5000", cells, rtol)
+    (snap,) = _snaps(res)
+    assert snap.t == pytest.approx(FIG7_FOLD_T, abs=1e-4)
+    assert snap.data["V_after"] == pytest.approx(FIG7_V_AFTER, abs=2e-3 if cells < 400 else 1e-3)
+
+
+def test_fold_time_converges_with_rtol():
+    """At a fixed grid the fold time's error follows the tolerance (IDA and the leg's integrator are both
+    tolerance-proportional): the change from rtol 1e-6 to 1e-7 is well below that from 1e-5 to 1e-6."""
+    t = [_snaps(_run("fig07_relax_fixed_vc5000", 40, rtol))[0].t for rtol in (1e-5, 1e-6, 1e-7)]
+    assert abs(t[2] - t[1]) < 0.3 * abs(t[1] - t[0])
+    assert abs(t[2] - t[1]) < 2e-5
