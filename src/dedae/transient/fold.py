@@ -140,39 +140,41 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
         return dY + kappa * cY
 
     v0 = np.sign(state_values(t0, y0))
-
-    def fold(s, Y):
-        try:
-            return leg.tangent(Y)[0][-1]
-        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
-            return np.nan
-
-    fold.terminal, fold.direction = True, -1
-
-    def recovered(s, Y):
-        try:
-            return indicator_of(float(Y[-1]), Y[:-1]) - recovered_at
-        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
-            return np.nan
-
-    recovered.terminal, recovered.direction = True, 1
-
-    def stop(s, Y):
-        return Y[-1] - t_stop
-
-    stop.terminal, stop.direction = True, 1
-
-    def crossed(s, Y):
-        try:
-            v = state_values(float(Y[-1]), Y[:-1])
-        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
-            return np.nan
-        # positive while every state-event value keeps its sign from the leg's start
-        return float(np.min(np.where(v0 != 0, v * v0, 1.0)))
-
-    crossed.terminal, crossed.direction = True, -1
-
+    fold = _safe(lambda s, Y: leg.tangent(Y)[0][-1])
+    recovered = _safe(lambda s, Y: indicator_of(float(Y[-1]), Y[:-1]) - recovered_at)
+    stop = _safe(lambda s, Y: Y[-1] - t_stop)
+    # positive while every state-event value keeps its sign from the leg's start
+    crossed = _safe(lambda s, Y: float(np.min(np.where(v0 != 0, state_values(float(Y[-1]), Y[:-1]) * v0, 1.0))))
     events = ((fold, -1, "fold"), (recovered, 1, "recovered"), (stop, 1, "stop"), (crossed, -1, "event"))
+    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events)
+    if not path.pieces:
+        return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
+                      np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, message)
+    Y = path(s_end)
+    try:
+        dY = leg.tangent(Y)[0]
+    except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+        dY = np.zeros_like(Y)
+    # a point shortly before the end on the leg, on the branch the run was on (a fold's stable side)
+    Yb = path(0.95 * s_end)
+    return LegEnd(reason, float(Y[-1]), np.array(Y[:-1]), dY[:-1], float(dY[-1]), float(Yb[-1]), np.array(Yb[:-1]),
+                  path, s_end, leg.evaluations, message)
+
+
+
+def _safe(fn):
+    """An event function that is NaN where the state cannot be evaluated (no crossing is read from it)."""
+    def value(s, Y):
+        try:
+            return fn(s, Y)
+        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+            return np.nan
+    return value
+
+
+def _integrate(rhs, Y0, s_max, rtol, atol, events):
+    """RK45 in s from 0, step by step, to the first root of ``events`` ((function, direction, name), located by
+    Brent on the step's dense output) or s_max: (reason, s_end, message, path)."""
     path = _Path()
     solver = _rk(rhs, 0.0, Y0, s_max, rtol, atol, None)
     g_prev = [fn(0.0, Y0) for fn, _, _ in events]
@@ -212,19 +214,7 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
             s_end = solver.t
             break
         g_prev = g_new
-    if not path.pieces:
-        return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
-                      np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, message)
-    Y = path(s_end)
-    try:
-        dY = leg.tangent(Y)[0]
-    except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
-        dY = np.zeros_like(Y)
-    # a point shortly before the end on the leg, on the branch the run was on (a fold's stable side)
-    Yb = path(0.95 * s_end)
-    return LegEnd(reason, float(Y[-1]), np.array(Y[:-1]), dY[:-1], float(dY[-1]), float(Yb[-1]), np.array(Yb[:-1]),
-                  path, s_end, leg.evaluations, message)
-
+    return reason, s_end, message, path
 
 def _rk(rhs, s0, Y0, s_max, rtol, atol, first_step):
     from scipy.integrate import RK45
