@@ -535,3 +535,34 @@ def test_paper_fig12_fast_ramp_ends_at_slack_not_as_a_solver_failure(tmp_path):
     assert res.status.startswith("stopped: slack"), res.status
     assert res.events[-1].kind == "slack" and 0.18 < res.events[-1].t < 0.19
     assert res.critical["kind"] == "snap_through" and res.critical["phi"] == pytest.approx(0.1246, abs=5e-4)
+
+
+@pytest.mark.hard
+@pytest.mark.parametrize("name,phi_fold", [("fig12_ramp_K1_vc525", 0.12457), ("fig15_ramp_K05_vc275", 0.13582),
+                                           ("fig15_ramp_K1_vc275", 0.15369)])
+def test_ramps_snap_once_at_the_fold_and_meet_no_other_until_slack(name, phi_fold):
+    """Issue 13: the references (finite differences through the fold in arclength, shooting) have one fold on
+    each of these ramps and none after it until the meridional tension is lost; the late tiny 'snaps' dedae
+    used to record came from the indicator falling towards slack without a fold (the arclength leg shows dt/ds
+    staying positive there)."""
+    res = run_config(load_config(config_path(name)))
+    kinds = [e.kind for e in res.events]
+    assert kinds.count("snap_through") == 1, res.events
+    (snap,) = [e for e in res.events if e.kind == "snap_through"]
+    assert snap.phi == pytest.approx(phi_fold, abs=1e-4)
+    assert snap.data["V_after"] > snap.data["V_before"]
+    assert res.status.startswith("stopped: slack"), res.status
+    for kind in set(kinds) - {"snap_through"}:  # each state event once per crossing (no repeat at the same X)
+        xs = [e.data.get("X") for e in res.events if e.kind == kind]
+        assert len(xs) == len(set(xs)), (kind, xs)
+
+
+@pytest.mark.hard
+def test_fig12_ramp_K05_vc525_records_each_hoop_crossing_once():
+    """Issue 13: this ramp recorded hoop_compression at the same X twice (t = 0.35881 and 0.35899) with no
+    release between; a crossing is recorded once, a new one only after a real sign change back."""
+    res = run_config(load_config(config_path("fig12_ramp_K05_vc525")))
+    hoop = [e for e in res.events if e.kind in ("hoop_compression", "hoop_release")]
+    kinds = [e.kind for e in hoop]
+    assert kinds and kinds[0] == "hoop_compression"
+    assert all(a != b for a, b in zip(kinds, kinds[1:])), kinds  # compression and release alternate
