@@ -400,24 +400,26 @@ def test_snap_with_no_landing_below_the_lock_is_a_runaway(tmp_path):
 # ----------------------------------------------------------------------------- repeated snaps, hysteresis
 
 def test_repeated_snap_throughs_in_one_run(tmp_path, level):
-    """Relaxation with no voltage, k = 0.5, p0 = 1.2, Vc = 5000 (fig. 7b): the creep reaches a fold and the
-    balloon snaps onto a shallow state, creeps on, and snaps again. Full: phi = 0.15 held at Vc = 400, where
-    the two snaps are a t_v apart. Both jumps grow V and lower G; V grows in between."""
+    """Full: phi = 0.15 held at Vc = 400, where the creep reaches a fold, the balloon snaps onto a shallow state,
+    creeps on and snaps again a t_v later. Coarse: relaxation with no voltage, k = 0.5, p0 = 1.2, Vc = 5000
+    (fig. 7b), which has ONE snap (the independent references of issue 13; the first of the two this case
+    used to expect was a fold extrapolated too early, landing on the same branch). Every jump grows V and
+    lowers G; V grows in between."""
     if level == "coarse":
         cfg = {"air": {"p0": 1.2, "chamber_volume": 5000.0}, "numerics": {"cells": 16},
                "time": {"t_end": 5.0, "outputs": 6}}
-        gap = 0.0
+        count, gap = 1, 0.0
     else:
         cfg = {"voltage": {"phi": 0.15}, "air": {"chamber_volume": 400.0}, "numerics": {"cells": 60},
                "time": {"t_end": 1.2, "outputs": 4}}
-        gap = 0.5
+        count, gap = 2, 0.5
     res, _ = run_archived(tmp_path, "twice", cfg)
     assert res.status == "complete"
     s = snaps(res)
-    assert len(s) == 2 and 0 < s[0].t < s[1].t - gap
+    assert len(s) == count and all(0 < a.t < b.t - gap for a, b in zip(s, s[1:]))
     for e in s:
         assert e.data["V_after"] > e.data["V_before"] and e.data["G_after"] < e.data["G_before"]
-    assert s[1].data["V_before"] > s[0].data["V_after"]  # creep in between
+    assert all(b.data["V_before"] > a.data["V_after"] for a, b in zip(s, s[1:]))  # creep in between
     assert_lyapunov(res)
     assert_gas_law(res, cfg["air"]["chamber_volume"])
 
@@ -482,7 +484,7 @@ def test_a_landing_that_does_not_converge_is_a_failure_not_a_runaway(tmp_path, m
     evidence of a runaway: the status says 'failed: no landing found', exit 1, the archive is written."""
     from dedae.static.errors import NoConvergence
 
-    def stuck(problem, q, V_max=1e3, max_iter=10000):
+    def stuck(problem, q, V_max=1e3, max_iter=10000, direction=None):
         raise NoConvergence("descent: too many iterations")
 
     monkeypatch.setattr(transient, "land", stuck)
@@ -512,7 +514,7 @@ def test_a_failed_landing_still_marks_where_stability_was_lost(tmp_path, monkeyp
     """A ramp whose snap finds no landing: the critical voltage is that fold (as for a runaway)."""
     from dedae.static.errors import NoConvergence
 
-    def stuck(problem, q, V_max=1e3, max_iter=10000):
+    def stuck(problem, q, V_max=1e3, max_iter=10000, direction=None):
         raise NoConvergence("descent: too many iterations")
 
     monkeypatch.setattr(transient, "land", stuck)

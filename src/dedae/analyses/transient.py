@@ -23,7 +23,7 @@ from dedae.analyses.result import Event, Result
 from dedae.discrete.membrane import Membrane
 from dedae.model.material import InadmissibleState, dashpot_rates
 from dedae.static.continuation import follow_voltage
-from dedae.static.descent import descend
+from dedae.static.descent import descend, land
 from dedae.static.errors import NoConvergence
 from dedae.static.newton import newton, polish
 from dedae.static.problem import EquilibriumProblem
@@ -321,10 +321,8 @@ class TransientRun:
         tj = t_f + dt
         phij = self.voltage(tj)
         frozen = EquilibriumProblem(self.mem, self.gas, phij, zj1, zj2)
-        mode = leg.tangent_y[: self.mem.n]
-        scale = 0.02 * max(1.0, np.sqrt(np.mean(qf ** 2))) / max(1e-300, np.sqrt(np.mean(mode ** 2)))
         try:
-            q_after = descend(frozen, qf, push=scale * mode, V_max=scene.runaway_V, max_iter=10000).q
+            q_after = land(frozen, qf, V_max=scene.runaway_V, direction=leg.tangent_y[: self.mem.n])
         except (NoConvergence, InadmissibleState) as exc:
             self.set_state(t_f, leg.y)
             self.store()

@@ -128,19 +128,24 @@ def _damped_step(problem: EquilibriumProblem, q, G: float, T, tau: float, res: f
 
 
 
-def land(problem: EquilibriumProblem, q_fold, V_max: float = 1e3, max_iter: int = 10000) -> np.ndarray:
+def land(problem: EquilibriumProblem, q_fold, V_max: float = 1e3, max_iter: int = 10000,
+         direction=None) -> np.ndarray:
     """Descent of G from a state at/just past a fold, leaving along the soft mode downhill.
 
     Past a saddle-node the gradient along the soft mode has one sign on the whole vanished branch, so
     descent leaves along -sign(g . mode): towards larger volume under a rising voltage or relaxation, towards
-    smaller volume when the voltage falls (snap-back). Without a clear gradient: towards larger volume."""
-    T = problem.terms(q_fold)
-    g, u = T.gradient, T.volume_gradient
-    mode = soft_mode(problem.membrane, T)
-    # downhill along -g; on a balanced state (no clear gradient) towards larger volume (+u)
-    uphill = (mode @ g > 0) if not problem.balanced(g, T.cells, 1e-9) else (mode @ u < 0)
-    if uphill:
-        mode = -mode
+    smaller volume when the voltage falls (snap-back). Without a clear gradient: towards larger volume.
+    ``direction`` (the null vector at a located fold, oriented along the path past it) replaces that choice."""
+    if direction is not None:
+        mode = np.asarray(direction, dtype=float)
+    else:
+        T = problem.terms(q_fold)
+        g, u = T.gradient, T.volume_gradient
+        mode = soft_mode(problem.membrane, T)
+        # downhill along -g; on a balanced state (no clear gradient) towards larger volume (+u)
+        uphill = (mode @ g > 0) if not problem.balanced(g, T.cells, 1e-9) else (mode @ u < 0)
+        if uphill:
+            mode = -mode
     scale = 0.02 * max(1.0, np.sqrt(np.mean(q_fold ** 2))) / max(1e-300, np.sqrt(np.mean(mode ** 2)))
     return descend(problem, q_fold, push=scale * mode, V_max=V_max, max_iter=max_iter).q
 
