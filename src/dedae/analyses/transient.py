@@ -30,7 +30,7 @@ from dedae.static.problem import EquilibriumProblem
 from dedae.static.stability import equilibrium_state
 from dedae.transient import events as ev
 from dedae.transient.dae import BalloonDAE
-from dedae.transient.fold import arclength_leg
+from dedae.transient.fold import arclength_leg, bracketed_root
 from dedae.transient.segment import EventFunction, Segment, Step
 
 #: an IDA failure with min sigma1 below this fraction of max sigma1 is the slack event (IDA stalls at its edge)
@@ -388,13 +388,11 @@ class TransientRun:
     def store_leg_outputs(self, leg, t_leg: float) -> None:
         """The output times inside the leg (t rises along it up to its end): each at the arclength where the
         leg passes it, re-solved onto the equilibrium."""
-        from scipy.optimize import brentq
-
         s, rec, voltage, outputs = self.state, self.rec, self.voltage, self.outputs
         while s.next_output < len(outputs) and outputs[s.next_output] <= t_leg:
             t_out = float(outputs[s.next_output])
             if t_out > s.t:
-                sigma = brentq(lambda x: leg.path(x)[-1] - t_out, 0.0, leg.s_end, xtol=1e-14)
+                sigma = bracketed_root(lambda x: leg.path(x)[-1] - t_out, 0.0, leg.s_end)
                 y = leg.path(sigma)[:-1]
                 qi, a1, a2 = (np.array(a) for a in self.dae.split(y))
                 qi = polish(EquilibriumProblem(self.mem, self.gas, voltage(t_out), a1, a2), qi)

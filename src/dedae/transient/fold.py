@@ -162,6 +162,17 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
 
 
 
+def bracketed_root(f, a: float, b: float) -> float:
+    """Brent's root of f on [a, b] to roundoff; where f's values at the ends (re-evaluated on a dense output,
+    or with a warm-started eigensolver) no longer differ in sign, the end nearer to zero."""
+    fa, fb = f(a), f(b)
+    if not (np.isfinite(fa) and np.isfinite(fb)) or fa * fb > 0:
+        return a if np.isfinite(fa) and (not np.isfinite(fb) or abs(fa) <= abs(fb)) else b
+    if fa == 0 or fb == 0:
+        return a if fa == 0 else b
+    return brentq(f, a, b, xtol=1e-15 * max(1.0, abs(b)), rtol=4 * np.finfo(float).eps)
+
+
 def _safe(fn):
     """An event function that is NaN where the state cannot be evaluated (no crossing is read from it)."""
     def value(s, Y):
@@ -203,8 +214,7 @@ def _integrate(rhs, Y0, s_max, rtol, atol, events):
             if not (np.isfinite(a) and np.isfinite(b)):
                 continue
             if (direction < 0 and a > 0 >= b) or (direction > 0 and a < 0 <= b):
-                root = brentq(lambda x: fn(x, dense(x)), s_old, solver.t, xtol=1e-15 * max(1.0, solver.t),
-                              rtol=4 * np.finfo(float).eps) if a != 0 else s_old
+                root = bracketed_root(lambda x: fn(x, dense(x)), s_old, solver.t) if a != 0 else s_old
                 if first is None or root < first[0]:
                     first = (root, name)
         if first is not None:
