@@ -260,6 +260,12 @@ def cmd_sweep(args) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ConfigError("--workers", f"{args.workers} is not a worker count", "an integer >= 1")
+    if args.retries < 0:
+        raise ConfigError("--retries", f"{args.retries} is not a retry count", "an integer >= 0")
+    if not args.connect_timeout > 0:
+        raise ConfigError("--connect-timeout", f"{args.connect_timeout:g} is not a time", "seconds > 0")
+    if args.scheduler is not None:
+        args.scheduler = sweep.check_scheduler_address(args.scheduler)
     study = sweep.load_study(args.study, list(args.set or []), folder=args.output)
     if args.list:  # computes and creates nothing
         for c in study.cases:
@@ -273,15 +279,23 @@ def cmd_sweep(args) -> int:
     reporter = Progress(enabled=show, after_s=0.0)
 
     def progress(done, total, failed, running, elapsed):
+        rate = f", {done / elapsed:.3g} cases/s" if done and elapsed > 0 else ""
         reporter.update(done, total, f"sweep {study.name}: {done}/{total} cases done, {failed} failed, "
-                                     f"{running} running")
+                                     f"{running} running{rate}")
+
+    def announce(text):
+        if show:
+            print(text, file=sys.stderr, flush=True)
 
     old = signal.signal(signal.SIGTERM, _interrupt_on_term)  # SIGTERM like Ctrl-C: finished cases are kept
     try:
         out = sweep.execute(study, workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
-                            force=args.force,
-                            progress=progress, provenance={"command": " ".join(["dedae", *args._argv]),
-                                                           "cwd": os.getcwd()})
+                            force=args.force, retries=args.retries, connect_timeout=args.connect_timeout,
+                            progress=progress, announce=announce,
+                            provenance={"command": " ".join(["dedae", *args._argv]), "cwd": os.getcwd()})
+    except sweep.SchedulerUnreachable as e:  # before anything was submitted or written
+        print(f"dedae: error: --scheduler: {e}; nothing ran", file=sys.stderr)
+        return EXIT_FAILED
     except OSError as e:  # the study table could not be written (disk full, folder gone): case archives stay
         print(f"dedae: error: {study.folder}: study table not written ({e.strerror or e}); finished case "
               f"archives are kept in {os.path.join(study.folder, 'cases')}", file=sys.stderr)
@@ -297,6 +311,7 @@ def cmd_sweep(args) -> int:
     if show:
         print(f"{os.path.join(study.folder, 'study.h5')}: {len(out.rows)} cases, {len(out.computed)} computed now, "
               f"{len(out.skipped)} already complete, {len(failed)} failed"
+              + (f", {len(out.retried)} resubmitted after a lost worker" if out.retried else "")
               + (" (interrupted)" if out.interrupted else "") + f", {out.wall_s:.1f} s")
         for pth in plots:
             print(pth)
@@ -307,17 +322,32 @@ def cmd_sweep(args) -> int:
 
 def cmd_bench(args) -> int:
     check_output_dir(args.output, "-o")
-    if args.sweep:
+    if args.sweep is not None or args.ladder is not None:
         from dedae.bench import sweep as sweep_bench
         from dedae.studies import sweep
 
-        sweep.load_study(args.sweep)  # a bad study: exit 2 before anything runs
-        print(sweep_bench.run(args.sweep, args.output))
+        sizes = _ladder_sizes(args.ladder) if args.ladder is not None else None
+        if args.sweep:
+            sweep.load_study(args.sweep)  # a bad study: exit 2 before anything runs
+            print(sweep_bench.run(args.sweep, args.output))
+        if sizes is not None or not args.sweep:  # `--sweep` alone: the scale ladder
+            print(sweep_bench.run_ladder(args.output, sizes or sweep_bench.LADDER))
         return EXIT_OK
     from dedae.bench import work_precision
 
     print(work_precision.main(args.output, quick=args.quick))
     return EXIT_OK
+
+
+def _ladder_sizes(text: str) -> tuple[int, ...]:
+    allowed = "comma-separated case counts >= 2, such as 100,1000,10000"
+    try:
+        sizes = tuple(int(x) for x in str(text).split(","))
+    except ValueError:
+        raise ConfigError("--ladder", f"'{text}' is not a list of integers", allowed) from None
+    if not sizes or min(sizes) < 2:
+        raise ConfigError("--ladder", f"'{text}' has a size below 2", allowed)
+    return sizes
 
 
 # ----------------------------------------------------------------------------------------- parser
@@ -384,6 +414,11 @@ def build_parser() -> argparse.ArgumentParser:
                     help="override a key of the base scene in every case; VALUE is YAML (repeatable)")
     sw.add_argument("-o", "--output", metavar="DIR", default=None, help="study folder (default: the study's folder)")
     sw.add_argument("--retry-failed", action="store_true", help="also rerun cases whose archive says failed")
+    sw.add_argument("--retries", type=_int, default=1, metavar="N",
+                    help="times a case whose worker was lost is submitted again before it is an error row "
+                         "(default 1; a case that raises is never retried)")
+    sw.add_argument("--connect-timeout", type=_float, default=10.0, metavar="S",
+                    help="seconds to wait for the --scheduler to answer (default 10)")
     sw.add_argument("--force", action="store_true", help="recompute every case, complete or not")
     sw.add_argument("--list", action="store_true", help="list the cases and their state; compute nothing")
     sw.add_argument("--no-plots", action="store_true", help="no figures")
@@ -393,8 +428,11 @@ def build_parser() -> argparse.ArgumentParser:
     b = sub.add_parser("bench", help="work-precision study of scene S1 (speed against error)")
     b.add_argument("--quick", action="store_true", help="a coarse ladder (about a minute)")
     b.add_argument("-o", "--output", metavar="DIR", default="outputs/bench")
-    b.add_argument("--sweep", metavar="STUDY", default=None,
-                   help="instead: a study on 1 and 2 workers (ratio) and the sweep's per-case overhead")
+    b.add_argument("--sweep", metavar="STUDY", nargs="?", const="", default=None,
+                   help="instead: a study on 1 and 2 workers (ratio) and the sweep's per-case overhead; without "
+                        "STUDY the scale ladder (cheap studies of --ladder sizes on 2 workers)")
+    b.add_argument("--ladder", metavar="SIZES", default=None,
+                   help="the scale ladder's study sizes (default 100,1000,10000); with --sweep STUDY: run it too")
     b.set_defaults(func=cmd_bench)
     return p
 

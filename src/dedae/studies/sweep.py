@@ -17,7 +17,10 @@ Each case is an ordinary run of the resolved config; its archive is ``<folder>/c
 that of the resolved config (name and output excluded), so a rerun finds the cases already computed and an edit of
 the study computes only the new ones. A ramp case with ``voltage.phi_end`` ends there: its ``time.t_end`` is set to
 ``phi_end / rate`` (unless ``time.t_end`` is itself varied). ``<folder>/study.h5`` (atomic) and ``study.csv`` hold
-the table of cases, rewritten as cases finish; Ctrl-C leaves every finished case intact.
+the table of cases, rewritten as cases finish (at most every few seconds, so that its cost per case does not grow
+with the study) and once at the end; Ctrl-C leaves every finished case intact. The table is also the study's index:
+a rerun trusts a finished row whose archive is unchanged on disk (same size and modification time) and opens only
+the archives the table does not vouch for.
 """
 
 from __future__ import annotations
@@ -156,9 +159,15 @@ def _axes(raw: dict) -> list:
 
 
 def case_hash(config_data: dict) -> str:
-    """Hash of a resolved config, without the keys that only name the run (name, output)."""
+    """Hash of a resolved config and the dedae version, without the keys that only name the run (name, output).
+
+    The version is part of it: an upgraded dedae computes a study's cases afresh instead of taking the archives
+    of an older one as its own."""
+    from dedae import version
+
     d = {k: v for k, v in config_data.items() if k not in ("name", "output")}
-    text = json.dumps(d, sort_keys=True, separators=(",", ":"), default=str)
+    text = json.dumps({"config": d, "dedae_version": version.__version__}, sort_keys=True, separators=(",", ":"),
+                      default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -378,8 +387,28 @@ def _columns(study: Study) -> list[str]:
     return [COLUMNS[0][0], *study.varied, *(name for name, _, _ in COLUMNS[1:])]
 
 
-def write_table(study: Study, rows: list[dict], meta: dict) -> None:
-    """study.csv and study.h5 (both atomic: written beside, then renamed)."""
+#: the fields of a case's row that come from its archive (row_of); the others are the study's (case, role, the
+#: varied keys, the limits, skipped)
+ARCHIVE_FIELDS = tuple(name for name, _, _ in COLUMNS
+                       if name not in ("case", "role", "short_limit_phi", "long_limit_phi", "skipped"))
+_KINDS = {name: kind for name, kind, _ in COLUMNS}
+
+
+def fingerprint(path: str) -> tuple[int, int] | None:
+    """(size, modification time in ns) of a case archive, or None when it is missing. Archives are replaced
+    whole (written beside, then renamed), so a changed archive has a changed fingerprint."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (int(st.st_size), int(st.st_mtime_ns))
+
+
+def write_table(study: Study, rows: list[dict], meta: dict, index: dict | None = None) -> None:
+    """study.csv and study.h5 (both atomic: written beside, then renamed).
+
+    ``index`` (case key -> :func:`fingerprint` of its archive when its row was made) goes to study.h5's ``index``
+    group: a rerun trusts those rows without opening their archives (:func:`read_index`)."""
     import h5py
 
     from dedae.io.archive import dedae_version, write_bytes_atomic, write_h5_atomic
@@ -411,8 +440,49 @@ def write_table(study: Study, rows: list[dict], meta: dict) -> None:
             else:
                 ds = g.create_dataset(c, data=np.asarray([str(v) for v in vals], dtype=h5py.string_dtype()))
             ds.attrs["description"] = desc.get(c, f"varied config key {c}")
+        if index:
+            keys = [k for k in index if index[k] is not None]
+            ix = f.create_group("index")
+            ix.attrs["description"] = ("the archive of each finished row as it was when the row was made: "
+                                       "a rerun trusts the row while size and mtime_ns match")
+            ix.create_dataset("case", data=np.asarray(keys, dtype=h5py.string_dtype()))
+            ix.create_dataset("size", data=np.asarray([index[k][0] for k in keys], dtype=np.int64))
+            ix.create_dataset("mtime_ns", data=np.asarray([index[k][1] for k in keys], dtype=np.int64))
 
     write_h5_atomic(os.path.join(study.folder, "study.h5"), fill)
+
+
+def read_index(folder: str) -> dict[str, tuple[dict, tuple[int, int]]]:
+    """The rows of a study's table that its index vouches for: case key -> (archive fields of the row, the
+    archive's fingerprint when the row was made). Empty when there is no readable table or no index."""
+    import h5py
+
+    path = os.path.join(folder, "study.h5")
+    try:
+        with h5py.File(path, "r") as f:
+            if "index" not in f:
+                return {}
+            ix = f["index"]
+            keys = ix["case"].asstr()[...].tolist()
+            sizes, mtimes = ix["size"][...].tolist(), ix["mtime_ns"][...].tolist()
+            g = f["cases"]
+            cases = g["case"].asstr()[...].tolist()
+            cols = {c: (g[c].asstr()[...].tolist() if g[c].dtype.kind == "O" else g[c][...].tolist())
+                    for c in ARCHIVE_FIELDS if c in g}
+    except Exception:  # no table yet, or one a kill left unreadable: every archive is then opened
+        return {}
+    at = {k: i for i, k in enumerate(cases)}
+    out = {}
+    for k, size, mtime in zip(keys, sizes, mtimes):
+        i = at.get(k)
+        if i is None:
+            continue
+        row = {}
+        for c, vals in cols.items():
+            v = vals[i]
+            row[c] = int(v) if _KINDS[c] == "i" and isinstance(v, float) and math.isfinite(v) else v
+        out[k] = (row, (int(size), int(mtime)))
+    return out
 
 
 def read_table(path: str) -> list[dict]:
@@ -428,6 +498,54 @@ def read_table(path: str) -> list[dict]:
 
 
 # =========================================================================================== execution
+#: default number of times a case whose worker was lost is submitted again before it is recorded as an error
+RETRIES = 1
+#: default seconds to wait for a scheduler given by address
+CONNECT_TIMEOUT_S = 10.0
+#: the table is rewritten at most this often, and so that its writes take at most TABLE_SHARE of the wall time
+TABLE_MIN_INTERVAL_S = 1.0
+TABLE_SHARE = 0.05
+#: cases in flight per worker (bounded submission: client and scheduler hold only these)
+IN_FLIGHT_PER_WORKER = 4
+MIN_IN_FLIGHT = 16
+
+
+class SchedulerUnreachable(Exception):
+    """No dask scheduler answered at ``address`` within ``timeout_s``; nothing was computed or written."""
+
+    def __init__(self, address: str, timeout_s: float, reason: str = ""):
+        self.address, self.timeout_s, self.reason = address, timeout_s, reason
+        super().__init__(f"no dask scheduler answered at {address} within {timeout_s:g} s"
+                         + (f" ({reason})" if reason else ""))
+
+
+def check_scheduler_address(address: str) -> str:
+    """``address`` if it is a usable dask scheduler address (``tcp://host:port``, ``tls://``, ``ws://``,
+    ``inproc://``, or ``host:port`` for tcp); else ConfigError naming ``--scheduler``."""
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+    from distributed.comm.registry import backends
+
+    allowed = "a dask scheduler address such as tcp://host:8786 (schemes: " + ", ".join(sorted(backends)) + ")"
+    text = str(address).strip()
+    try:
+        scheme, loc = parse_address(text)
+    except Exception:
+        raise ConfigError("--scheduler", f"'{address}' is not an address", allowed) from None
+    if scheme not in backends:
+        raise ConfigError("--scheduler", f"'{address}': unknown scheme '{scheme}'", allowed)
+    if scheme in ("tcp", "tls", "ws", "wss", "ucx"):
+        try:
+            host, port = parse_host_port(loc)
+        except Exception:
+            raise ConfigError("--scheduler", f"'{address}' has no port number", allowed) from None
+        if not host or not isinstance(port, int) or not 0 < port < 65536:
+            raise ConfigError("--scheduler", f"'{address}': no host, or a port outside 1..65535", allowed)
+    elif not loc:
+        raise ConfigError("--scheduler", f"'{address}' names no scheduler", allowed)
+    return text
+
+
 @dataclass
 class Outcome:
     """What one invocation of a study did."""
@@ -435,106 +553,256 @@ class Outcome:
     rows: list
     computed: list = field(default_factory=list)  # case keys computed in this invocation
     skipped: list = field(default_factory=list)  # found complete on disk
-    errors: list = field(default_factory=list)  # case keys whose run raised or lost its worker
+    errors: list = field(default_factory=list)  # case keys whose run raised or lost its worker (retries spent)
+    retried: list = field(default_factory=list)  # case keys submitted again after a lost worker (once per retry)
     interrupted: bool = False
     wall_s: float = 0.0
+    resume_s: float = 0.0  # finding the cases already done (the table as index, the rest from their archives)
+    opened: int = 0  # archives opened on the client to decide whether their case is done
+    startup_s: float = 0.0  # connecting to (or starting) the cluster
+    table_writes: int = 0
+    table_s: float = 0.0  # time spent writing the table
+    dashboard: str | None = None
+
+
+def find_done(study: Study, retry_failed: bool = False) -> tuple[dict, list, int]:
+    """The cases already done: (case key -> row, the cases still to run, archives opened).
+
+    The table's index (:func:`read_index`) is the first source: a final row whose archive has the fingerprint it
+    had when the row was made is taken as it is (one ``stat`` per case, no archive opened). Only the archives the
+    index does not vouch for (finished after the last table write, or changed since) are opened."""
+    index = read_index(study.folder)
+    rows, todo, opened = {}, [], 0
+    for c in study.cases:
+        fp = fingerprint(c.archive)
+        if fp is None:  # no archive: nothing to open
+            todo.append(c)
+            continue
+        hit = index.get(c.key)
+        if hit is not None and hit[1] == fp:
+            row = hit[0]
+        else:
+            opened += 1
+            row = _finished_row(c.archive)
+            if row is not None:
+                row["_fingerprint"] = fp
+        if row is not None and _is_final(str(row["status"]), retry_failed):
+            rows[c.key] = {**row, "skipped": 1, "_fingerprint": fp}
+        else:
+            todo.append(c)
+    return rows, todo, opened
+
+
+class _Table:
+    """The study table on disk, rewritten when due: at most every TABLE_MIN_INTERVAL_S and no more often than
+    keeps its writes under TABLE_SHARE of the elapsed time (so the cost per finished case does not grow with the
+    study), and always at the end. Every write is atomic and complete: a kill leaves the last one."""
+
+    def __init__(self, study: Study, rows: dict, meta: dict, t0: float):
+        self.study, self.rows, self.meta, self.t0 = study, rows, meta, t0
+        self.last = -math.inf
+        self.cost = 0.0
+        self.writes = 0
+        self.spent = 0.0
+        self.stale = False
+        self.out_rows: list = []
+
+    def write(self) -> None:
+        a = time.perf_counter()
+        index = {k: r.get("_fingerprint") for k, r in self.rows.items()}
+        rows = {k: {f: v for f, v in r.items() if f != "_fingerprint"} for k, r in self.rows.items()}
+        self.out_rows = table(self.study, rows)
+        write_table(self.study, self.out_rows, {**self.meta, "wall_s": a - self.t0}, index)
+        b = time.perf_counter()
+        self.cost, self.last, self.stale = b - a, b, False
+        self.writes += 1
+        self.spent += self.cost
+
+    def changed(self) -> None:
+        self.stale = True
+        if time.perf_counter() - self.last >= max(TABLE_MIN_INTERVAL_S, self.cost / TABLE_SHARE):
+            self.write()
+
+
+def _connect(scheduler: str, timeout_s: float):
+    from distributed import Client
+
+    address = check_scheduler_address(scheduler)
+    try:
+        return Client(address, timeout=timeout_s)
+    except (OSError, TimeoutError) as e:  # refused, unreachable, timed out
+        raise SchedulerUnreachable(address, timeout_s, type(e).__name__) from None
+
+
+def _dashboard(client, timeout_s: float = 2.0) -> str | None:
+    """The address of the cluster's dask dashboard, or None when it has none. The scheduler always serves
+    HTTP (under the service name "dashboard"); only a dashboard answers at its status page."""
+    import urllib.request
+
+    try:
+        if "dashboard" not in (client.scheduler_info().get("services") or {}):
+            return None
+        link = str(client.dashboard_link)
+        with urllib.request.urlopen(link, timeout=timeout_s) as r:
+            return link if r.status == 200 else None
+    except Exception:  # no dashboard (404), or not reachable from here
+        return None
 
 
 def execute(study: Study, client=None, workers: int | None = None, scheduler: str | None = None,
             retry_failed: bool = False, progress=None, provenance: dict | None = None,
-            force: bool = False) -> Outcome:
-    """Run every case not complete on disk on a dask.distributed cluster and keep the table up to date.
+            force: bool = False, retries: int = RETRIES, connect_timeout: float = CONNECT_TIMEOUT_S,
+            in_flight: int | None = None, announce=None, runner=None) -> Outcome:
+    """Run every case not done on disk on a dask.distributed cluster and keep the table up to date.
 
-    ``client``: an existing distributed.Client; else one is made on ``scheduler`` (an address) or on a
-    LocalCluster of ``workers`` single-threaded worker processes (default: the number of cores).
-    ``force`` recomputes every case (the hash covers the config, not the code: use it after an upgrade).
-    ``progress(done, total, failed, running, elapsed)`` is called as cases finish. KeyboardInterrupt cancels
-    the cases still running and returns with ``interrupted`` set, the finished ones written."""
+    ``client``: an existing distributed.Client; else one is made on ``scheduler`` (an address, checked by
+    :func:`check_scheduler_address`; no answer within ``connect_timeout`` s is :class:`SchedulerUnreachable`,
+    before anything is written) or on a LocalCluster of ``workers`` single-threaded worker processes (default: the
+    number of cores). Cases are submitted in a bounded window (``in_flight``, default IN_FLIGHT_PER_WORKER per
+    worker, at least MIN_IN_FLIGHT), so client and scheduler hold a few tasks whatever the study's size.
+    ``force`` recomputes every case. A case whose worker is lost (killed, preempted) is submitted again up to
+    ``retries`` times, then recorded as an error row; a case that raises is an error row at once (run_case turns
+    its exception into the row), never retried. On a LocalCluster the scheduler itself does not rerun a lost case
+    (its allowed-failures is 0), so ``retries`` is the whole count; a scheduler given by address applies its own
+    ``distributed.scheduler.allowed-failures`` first.
+    ``progress(done, total, failed, running, elapsed)`` is called as cases finish; ``announce(text)`` is told
+    the dashboard's address when the cluster has one. ``runner`` replaces run_case (same arguments and row).
+    KeyboardInterrupt cancels the cases still running and returns with ``interrupted`` set, the finished ones
+    written."""
+    import dask
     from distributed import Client, LocalCluster, as_completed
 
     t0 = time.perf_counter()
-    os.makedirs(os.path.join(study.folder, "cases"), exist_ok=True)
-    rows: dict[str, dict] = {}
-    todo, skipped = [], []
-    for c in study.cases:
-        row = None if force else _finished_row(c.archive)
-        if row is not None and _is_final(row["status"], retry_failed):
-            rows[c.key] = {**row, "skipped": 1}
-            skipped.append(c.key)
-        else:
-            todo.append(c)
-    out = Outcome(rows=[], skipped=skipped)
-    meta = {"cases": len(study.cases), "runs": len(study.runs())}
-
-    stale = False  # a row arrived that the written table lacks
-
-    def flush():
-        nonlocal stale
-        out.rows = table(study, rows)
-        write_table(study, out.rows, {**meta, "wall_s": time.perf_counter() - t0})
-        stale = False
-
-    flush()
-    if not todo:
-        out.wall_s = time.perf_counter() - t0
-        return out
+    if retries < 0:
+        raise ConfigError("retries", f"{retries}", "an integer >= 0")
     own_cluster = own_client = None
-    if client is None:
-        if scheduler:
-            client = own_client = Client(scheduler)
-        else:
-            n = int(workers or os.cpu_count() or 1)
-            # silence_logs CRITICAL: case errors are rows of the table; shutdown chatter after Ctrl-C is noise
-            own_cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=50)
-            client = own_client = Client(own_cluster)
-    prov = dict(provenance or {}, study=study.name, study_file=study.source)
-    futures = {}
+    if client is None and scheduler:  # before anything is written: an unreachable scheduler leaves no trace
+        client = own_client = _connect(scheduler, connect_timeout)
     try:
-        # the quasi-static limits first: they are the slowest cases, and a long case last idles the others
-        for c in sorted(todo, key=lambda c: c.role == "run"):
-            # cases are pure functions of their config; dask must not dedupe or cache them by argument
-            fut = client.submit(run_case, c.config, os.path.abspath(c.archive), {**prov, "case": c.key},
-                                key=f"dedae-case-{c.key}-{time.time_ns()}", pure=False, retries=0)
-            futures[fut] = c
-        done = 0
-        if progress:
-            progress(done, len(todo), 0, min(len(todo), _nworkers(client)), time.perf_counter() - t0)
-        for fut in as_completed(list(futures)):
-            c = futures[fut]
-            try:
-                row = fut.result()
-            except Exception as e:  # the worker died (KilledWorker) or the task was lost
-                row = {"status": f"error: {type(e).__name__}: {' '.join(str(e).split())[:200]}"}
-            if str(row.get("status", "")).startswith("error"):
-                out.errors.append(c.key)
-            rows[c.key] = row
-            stale = True
-            out.computed.append(c.key)
-            done += 1
-            flush()
-            if progress:
-                progress(done, len(todo), len(out.errors), min(len(todo) - done, _nworkers(client)),
-                         time.perf_counter() - t0)
-    except KeyboardInterrupt:
-        out.interrupted = True
-        for fut in futures:
-            fut.cancel()
+        os.makedirs(os.path.join(study.folder, "cases"), exist_ok=True)
+        if force:
+            rows, todo, opened = {}, list(study.cases), 0
+        else:
+            rows, todo, opened = find_done(study, retry_failed)
+        out = Outcome(rows=[], skipped=list(rows), opened=opened, resume_s=time.perf_counter() - t0)
+        tab = _Table(study, rows, {"cases": len(study.cases), "runs": len(study.runs())}, t0)
+        tab.write()
+        if not todo:
+            out.rows, out.table_writes, out.table_s = tab.out_rows, tab.writes, tab.spent
+            out.wall_s = time.perf_counter() - t0
+            return out
+        t_start = time.perf_counter()
+        if client is None:
+            n = int(workers or os.cpu_count() or 1)
+            # silence_logs CRITICAL: case errors are rows of the table; shutdown chatter after Ctrl-C is noise.
+            # allowed-failures 0: a lost worker's case comes back to us at once, and `retries` is the one count;
+            # worker-saturation 1: a worker holds only the case it runs, so its death costs no queued neighbour
+            # an attempt
+            with dask.config.set({"distributed.scheduler.allowed-failures": 0,
+                                  "distributed.scheduler.worker-saturation": 1.0}):
+                own_cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, worker_dashboard_address=None,
+                                           silence_logs=50)
+            client = own_client = Client(own_cluster)
+        out.startup_s = time.perf_counter() - t_start
+        out.dashboard = _dashboard(client)
+        if out.dashboard and announce:
+            announce(f"dask dashboard: {out.dashboard}")
+        _run(study, client, todo, rows, tab, out, progress, provenance, retries, in_flight, runner or run_case,
+             as_completed, t0)
     finally:
-        try:
-            if stale:
-                flush()
-        finally:
-            if own_client is not None:  # a client and cluster we made; a given client is the caller's
-                own_client.close()
-            if own_cluster is not None:
-                own_cluster.close()
+        if own_client is not None:  # a client and cluster we made; a given client is the caller's
+            own_client.close()
+        if own_cluster is not None:
+            own_cluster.close()
     out.wall_s = time.perf_counter() - t0
     return out
 
 
-def _nworkers(client) -> int:
+class _Workers:
+    """The cluster's worker count, asked of the scheduler at most every few seconds (a round trip each time)."""
+
+    def __init__(self, client, every_s: float = 5.0):
+        self.client, self.every_s, self.at, self.n = client, every_s, -math.inf, 1
+
+    def __call__(self) -> int:
+        now = time.perf_counter()
+        if now - self.at >= self.every_s:
+            try:
+                self.n = max(1, len(self.client.scheduler_info()["workers"]))
+            except Exception:
+                pass
+            self.at = now
+        return self.n
+
+
+def _worker_lost(e: BaseException) -> bool:
+    """Whether a task's exception says its worker (or the connection to it) was lost, not that the case failed:
+    only those are retried (run_case itself turns a case's own exception into an error row)."""
+    from concurrent.futures import CancelledError
+
+    from distributed import KilledWorker
+
+    return isinstance(e, (KilledWorker, CancelledError, OSError))
+
+
+def _run(study, client, todo, rows, tab, out, progress, provenance, retries, in_flight, runner, as_completed, t0):
+    """Submit ``todo`` in a bounded window, collect rows as cases finish, resubmit cases of lost workers."""
+    prov = dict(provenance or {}, study=study.name, study_file=study.source)
+    nworkers = _Workers(client)
+    # the quasi-static limits first: they are the slowest cases, and a long case last idles the others
+    queue = sorted(todo, key=lambda c: c.role == "run")
+    queue.reverse()  # popped from the end
+    total = len(todo)
+    inflight: dict = {}
+    ac = as_completed()
+
+    def submit(c, attempt):
+        # cases are pure functions of their config; dask must not dedupe or cache them by argument
+        fut = client.submit(runner, c.config, os.path.abspath(c.archive), {**prov, "case": c.key},
+                            key=f"dedae-case-{c.key}-{attempt}-{time.time_ns()}", pure=False, retries=0)
+        inflight[fut] = (c, attempt)
+        ac.add(fut)
+
+    def fill():
+        window = in_flight or max(MIN_IN_FLIGHT, IN_FLIGHT_PER_WORKER * nworkers())
+        while queue and len(inflight) < window:
+            submit(queue.pop(), 0)
+
+    done = 0
     try:
-        return max(1, len(client.scheduler_info()["workers"]))
-    except Exception:
-        return 1
+        fill()
+        if progress:
+            progress(done, total, 0, min(total, nworkers()), time.perf_counter() - t0)
+        for fut in ac:
+            c, attempt = inflight.pop(fut)
+            try:
+                row = fut.result()
+            except Exception as e:  # the worker died (KilledWorker) or the task was lost, or the runner raised
+                if _worker_lost(e) and attempt < retries:
+                    out.retried.append(c.key)
+                    submit(c, attempt + 1)
+                    fut.release()
+                    continue
+                why = f"worker lost ({attempt + 1} attempt{'s' if attempt else ''})" if _worker_lost(e) else "task"
+                row = {"status": f"error: {why}: {type(e).__name__}: {' '.join(str(e).split())[:200]}"}
+            fut.release()
+            if str(row.get("status", "")).startswith("error"):
+                out.errors.append(c.key)
+            rows[c.key] = {**row, "_fingerprint": fingerprint(c.archive)}
+            out.computed.append(c.key)
+            done += 1
+            fill()
+            tab.changed()
+            if progress:
+                progress(done, total, len(out.errors), min(total - done, nworkers()), time.perf_counter() - t0)
+    except KeyboardInterrupt:
+        out.interrupted = True
+        for fut in inflight:
+            fut.cancel()
+    finally:
+        try:
+            if tab.stale or not out.interrupted:
+                tab.write()
+        finally:
+            out.rows, out.table_writes, out.table_s = tab.out_rows, tab.writes, tab.spent

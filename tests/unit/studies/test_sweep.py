@@ -355,3 +355,249 @@ def test_signals_at_several_moments_of_a_study(tmp_path, client, sig, moment):
     out = sweep.execute(st, client=client)
     assert set(out.computed) == {c.key for c in st.cases} - done_before
     assert all(r["status"] == "complete" for r in out.rows)
+
+
+# ------------------------------------------------------------------------------------------- at scale
+
+def test_case_hash_includes_the_dedae_version(tmp_path, monkeypatch):
+    from dedae import version
+
+    a = sweep.load_study(_study(tmp_path))
+    monkeypatch.setattr(version, "__version__", version.__version__ + ".post1")
+    b = sweep.load_study(_study(tmp_path))
+    assert not {c.key for c in a.cases} & {c.key for c in b.cases}  # an upgrade computes the cases afresh
+
+
+@pytest.mark.parametrize("address", ["notanaddress", "tcp://127.0.0.1", "foo://host:8786", "tcp://host:70000",
+                                     "tcp://:8786"])
+def test_malformed_scheduler_is_one_line_exit_2(tmp_path, capsys, address):
+    f = tmp_path / "a.yaml"
+    f.write_text(f"base: {{numerics: {{cells: 10}}}}\nvary: {{air.chamber_volume: [200, 300]}}\n"
+                 f"folder: {tmp_path / 'a'}\n")
+    assert cli.main(["sweep", str(f), "--scheduler", address]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dedae: error: --scheduler") and address in err[0]
+    assert "tcp://host:8786" in err[0]  # what is allowed
+    assert not (tmp_path / "a").exists()
+
+
+def test_unreachable_scheduler_says_where_how_long_and_that_nothing_ran(tmp_path, capsys):
+    f = tmp_path / "u.yaml"
+    f.write_text(f"base: {{numerics: {{cells: 10}}}}\nvary: {{air.chamber_volume: [200, 300]}}\n"
+                 f"folder: {tmp_path / 'u'}\n")
+    t0 = time.monotonic()
+    code = cli.main(["sweep", str(f), "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", "1.5"])
+    waited = time.monotonic() - t0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1, err
+    assert "tcp://127.0.0.1:1" in err[0] and "1.5 s" in err[0] and "nothing ran" in err[0]
+    assert "table not written" not in err[0]
+    assert not (tmp_path / "u" / "study.h5").exists() and not list((tmp_path / "u").rglob("*.h5"))
+    assert waited < 60  # the given timeout, not dask's default 30 s connect retries piled up
+
+
+def test_resume_takes_the_table_as_index_and_checks_it_against_the_archives(tmp_path, client):
+    st = sweep.load_study(_study(tmp_path, vary={"air.chamber_volume": [200, 300, 400, 500]}))
+    first = sweep.execute(st, client=client)
+    assert first.opened == 0 and sorted(first.computed) == sorted(c.key for c in st.cases)
+    again = sweep.execute(st, client=client)
+    assert again.opened == 0 and not again.computed and sorted(again.skipped) == sorted(c.key for c in st.cases)
+    def same(u, v):
+        return u == v or (isinstance(u, float) and isinstance(v, float) and np.isnan(u) and np.isnan(v))
+
+    for r1, r2 in zip(first.rows, again.rows):  # the rows the index gave are the archives' rows
+        assert r1.keys() == r2.keys() and all(same(r1[k], r2[k]) for k in r1 if k != "skipped"), (r1, r2)
+        assert r2["skipped"] == 1
+    # an archive replaced since its row was made: opened, and its row is what it says now
+    a, b, c, d = st.cases
+    # a case finished after the last table write: the table does not vouch for it
+    rows = {r["case"]: r for r in again.rows}
+    sweep.write_table(st, again.rows, {}, {x.key: sweep.fingerprint(x.archive) for x in st.cases if x is not b})
+    os.utime(a.archive, ns=(time.time_ns(), os.stat(a.archive).st_mtime_ns + 10**9))
+    os.unlink(c.archive)  # a case lost since: computed again, its row not taken from the table
+    out = sweep.execute(st, client=client)
+    assert out.opened == 2 and out.computed == [c.key] and sorted(out.skipped) == sorted([a.key, b.key, d.key])
+    table = {r["case"]: r for r in sweep.read_table(os.path.join(st.folder, "study.h5"))}
+    for x in st.cases:  # never out of step with the archives
+        assert table[x.key]["status"] == "complete"
+        assert table[x.key]["final_V"] == pytest.approx(archive.info(x.archive)["final"]["V"])
+    assert table[d.key]["final_V"] == rows[d.key]["final_V"]
+
+
+def test_table_rewrites_are_throttled_and_the_last_one_is_complete(tmp_path, client, monkeypatch):
+    st = sweep.load_study(_study(tmp_path, vary={"air.chamber_volume": [200 + 50 * i for i in range(8)]}))
+    monkeypatch.setattr(sweep, "TABLE_MIN_INTERVAL_S", 1e9)
+    out = sweep.execute(st, client=client)
+    assert out.table_writes == 2  # the pending table before the cluster, the whole one at the end
+    rows = sweep.read_table(os.path.join(st.folder, "study.h5"))
+    assert [r["status"] for r in rows] == ["complete"] * 8
+    with open(os.path.join(st.folder, "study.csv")) as fh:
+        assert [g["status"] for g in csv.DictReader(fh)] == ["complete"] * 8
+    monkeypatch.setattr(sweep, "TABLE_MIN_INTERVAL_S", 0.0)
+    monkeypatch.setattr(sweep, "TABLE_SHARE", 1.0)
+    fresh = sweep.load_study(_study(tmp_path, vary={"air.chamber_volume": [200 + 50 * i for i in range(8)]},
+                                    folder=str(tmp_path / "fresh")))
+    assert sweep.execute(fresh, client=client).table_writes > 2
+
+
+def test_submission_is_bounded(tmp_path, client):
+    st = sweep.load_study(_study(tmp_path, vary={"air.chamber_volume": [200 + 50 * i for i in range(10)]}))
+    seen = []
+
+    def progress(done, total, failed, running, elapsed):
+        # the client's futures of cases not yet finished (finished ones are released asynchronously)
+        seen.append(sum(1 for k, st_ in list(client.futures.items())
+                        if str(k).startswith("dedae-case-") and st_.status == "pending"))
+
+    out = sweep.execute(st, client=client, in_flight=2, progress=progress)
+    assert len(out.computed) == 10 and not out.errors
+    assert len(seen) == 11 and max(seen) <= 2 and seen[0] == 2  # never more than the window held
+
+
+def test_cli_progress_shows_the_rate(tmp_path, client, capsys):
+    import yaml
+    f = tmp_path / "p.yaml"
+    f.write_text(yaml.safe_dump({"base": BASE, "vary": {"air.chamber_volume": [300, 600, 900]},
+                                 "folder": str(tmp_path / "p")}))
+    assert cli.main(["sweep", str(f), "--scheduler", client.scheduler.address, "--no-plots"]) == 0
+    err = capsys.readouterr().err
+    assert "3/3 cases done" in err and "cases/s" in err
+    assert "dashboard" not in err  # this cluster has none
+
+
+def test_cli_prints_the_dashboard_of_a_cluster_that_has_one(tmp_path, capsys):
+    import yaml
+
+    distributed = pytest.importorskip("distributed")
+    f = tmp_path / "d.yaml"
+    f.write_text(yaml.safe_dump({"base": BASE, "vary": {"air.chamber_volume": [300]}, "folder": str(tmp_path / "d")}))
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0",
+                                  silence_logs=40) as cluster:
+        assert cli.main(["sweep", str(f), "--scheduler", cluster.scheduler_address, "--no-plots"]) == 0
+        port = cluster.scheduler.http_server.port
+    err = capsys.readouterr().err
+    assert "dask dashboard: http://" in err and f":{port}/status" in err
+
+
+def test_lost_worker_is_retried_a_bounded_number_of_times(tmp_path):
+    """Runners that kill their own worker process: once (then run the case), always, or raise an exception."""
+    st = sweep.load_study(_study(tmp_path, vary={"air.chamber_volume": [200, 400, 800]}))
+    always, once, raises = st.cases
+    tally = str(tmp_path / "tally")
+    os.makedirs(tally)
+
+    def runner(config, path, provenance):
+        import os as _os
+
+        key = provenance["case"]
+        mark = _os.path.join(tally, key)
+        with open(mark, "a") as fh:
+            fh.write("x")
+        attempts = _os.path.getsize(mark)
+        if key == raises.key:
+            raise ValueError("a bug in the runner")
+        if key == always.key or (key == once.key and attempts == 1):
+            _os._exit(1)  # the worker process dies, as under an OOM kill
+        return sweep.run_case(config, path, provenance)
+
+    # one case at a time: a dying worker costs an attempt to every case it holds, running or waiting there
+    out = sweep.execute(st, workers=2, in_flight=1, runner=runner, retries=1)
+    by = {r["case"]: r for r in out.rows}
+    assert by[once.key]["status"] == "complete"
+    assert by[always.key]["status"].startswith("error: worker lost (2 attempts)")
+    assert by[raises.key]["status"].startswith("error: task: ValueError")
+    attempts = {k: os.path.getsize(os.path.join(tally, k)) for k in os.listdir(tally)}
+    assert attempts == {always.key: 2, once.key: 2, raises.key: 1}
+    assert sorted(out.retried) == sorted([always.key, once.key])
+    assert sorted(out.errors) == sorted([always.key, raises.key])
+
+
+def _wait_rows(folder, n, proc, seconds):
+    deadline = time.monotonic() + seconds
+    while _done_rows(folder) < n and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+
+
+@pytest.mark.slow
+def test_sigkill_midway_then_rerun_runs_only_the_missing_and_trusts_the_table(tmp_path, client):
+    """SIGKILL of a study's whole process tree midway (cases of ~1.4 s: 64 cells to t_end = 10): the rerun
+    computes exactly the cases not done on disk, takes the rows the killed study's table vouches for without
+    opening their archives, and leaves a table in step with every archive."""
+    import yaml
+    folder = tmp_path / "k"
+    base = {**BASE, "time": {"t_end": 10.0, "outputs": 5}, "numerics": {"cells": 64}}
+    study = {"name": "k", "base": base, "vary": {"air.chamber_volume": [150 + 50 * i for i in range(16)]},
+             "folder": str(folder)}
+    f = tmp_path / "k.yaml"
+    f.write_text(yaml.safe_dump(study))
+    proc = _cli("sweep", str(f), "--workers", "2", "--no-plots")
+    _wait_rows(folder, 4, proc, 400)
+    assert proc.poll() is None, proc.communicate()
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    st = sweep.load_study(study)
+    done_before = {c.key for c in st.cases if sweep.is_done(c.archive)}
+    assert 4 <= len(done_before) < len(st.cases)
+    vouched = {k for k, (row, fp) in sweep.read_index(str(folder)).items()
+               if row["status"] == "complete" and fp == sweep.fingerprint(os.path.join(folder, "cases", f"{k}.h5"))}
+    assert len(vouched) >= 4 and vouched <= done_before
+    on_disk = sum(1 for c in st.cases if os.path.exists(c.archive))
+    out = sweep.execute(st, client=client)
+    assert set(out.skipped) == done_before
+    assert set(out.computed) == {c.key for c in st.cases} - done_before
+    assert out.opened == on_disk - len(vouched)  # only the archives the table did not vouch for were opened
+    rows = sweep.read_table(str(folder / "study.h5"))
+    assert [r["case"] for r in rows] == [c.key for c in st.cases]
+    for r in rows:
+        assert r["status"] == "complete"
+        assert r["final_V"] == pytest.approx(archive.info(str(folder / "cases" / f"{r['case']}.h5"))["final"]["V"])
+
+
+def _dask(*args, env=None):
+    exe = os.path.join(os.path.dirname(sys.executable), "dask")
+    return subprocess.Popen([exe, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            env=dict(os.environ, **(env or {})), start_new_session=True)
+
+
+@pytest.mark.slow
+def test_sigkill_of_a_worker_of_a_command_line_cluster_mid_study(tmp_path):
+    """`dask scheduler` and two `dask worker`s from the command line; one worker (nanny and all) is SIGKILLed
+    while the study runs: its case is submitted again and the study completes with no failed row."""
+    import json
+
+    import yaml
+    if not os.path.exists(os.path.join(os.path.dirname(sys.executable), "dask")):
+        pytest.skip("no dask command")
+    sched_file = tmp_path / "scheduler.json"
+    # allowed-failures 0: the scheduler gives a lost case back at once, so the study's own retry is what saves it
+    env = {"DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0", "DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION": "1.0"}
+    procs = [_dask("scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                   "--scheduler-file", str(sched_file), env=env)]
+    try:
+        deadline = time.monotonic() + 120
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        address = json.loads(sched_file.read_text())["address"]
+        for _ in range(2):
+            procs.append(_dask("worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"))
+        folder = tmp_path / "w"
+        base = {**BASE, "time": {"t_end": 10.0, "outputs": 5}, "numerics": {"cells": 64}}
+        f = tmp_path / "w.yaml"
+        f.write_text(yaml.safe_dump({"name": "w", "base": base, "folder": str(folder),
+                                     "vary": {"air.chamber_volume": [150 + 50 * i for i in range(10)]}}))
+        proc = _cli("sweep", str(f), "--scheduler", address, "--no-plots", "--connect-timeout", "60")
+        _wait_rows(folder, 2, proc, 400)
+        assert proc.poll() is None, proc.communicate()
+        os.killpg(procs[1].pid, signal.SIGKILL)  # the first worker: nanny and worker process
+        out, err = proc.communicate(timeout=900)
+        assert proc.returncode == 0, err.decode()
+        rows = sweep.read_table(str(folder / "study.h5"))
+        assert len(rows) == 10 and [r["status"] for r in rows] == ["complete"] * 10
+        print(out.decode())  # says how many cases were resubmitted after the lost worker
+    finally:
+        for p in procs:
+            try:
+                os.killpg(p.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.wait()
