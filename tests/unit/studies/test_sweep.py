@@ -479,37 +479,60 @@ def test_cli_prints_the_dashboard_of_a_cluster_that_has_one(tmp_path, capsys):
     assert "dask dashboard: http://" in err and f":{port}/status" in err
 
 
-def test_lost_worker_is_retried_a_bounded_number_of_times(tmp_path):
-    """Runners that kill their own worker process: once (then run the case), always, or raise an exception."""
-    st = sweep.load_study(_study(tmp_path, vary={"air.chamber_volume": [200, 400, 800]}))
+LOST_WORKER_SCRIPT = """
+import json, os, sys
+from dedae.studies import sweep
+
+
+def main(folder, base):
+    st = sweep.load_study({"name": "s", "base": base, "folder": os.path.join(folder, "s"),
+                           "vary": {"air.chamber_volume": [200, 400, 800]}})
     always, once, raises = st.cases
-    tally = str(tmp_path / "tally")
+    tally = os.path.join(folder, "tally")
     os.makedirs(tally)
 
     def runner(config, path, provenance):
-        import os as _os
-
         key = provenance["case"]
-        mark = _os.path.join(tally, key)
+        mark = os.path.join(tally, key)
         with open(mark, "a") as fh:
             fh.write("x")
-        attempts = _os.path.getsize(mark)
+        attempts = os.path.getsize(mark)
         if key == raises.key:
             raise ValueError("a bug in the runner")
         if key == always.key or (key == once.key and attempts == 1):
-            _os._exit(1)  # the worker process dies, as under an OOM kill
+            os._exit(1)  # the worker process dies, as under an OOM kill
         return sweep.run_case(config, path, provenance)
 
     # one case at a time: a dying worker costs an attempt to every case it holds, running or waiting there
     out = sweep.execute(st, workers=2, in_flight=1, runner=runner, retries=1)
-    by = {r["case"]: r for r in out.rows}
-    assert by[once.key]["status"] == "complete"
-    assert by[always.key]["status"].startswith("error: worker lost (2 attempts)")
-    assert by[raises.key]["status"].startswith("error: task: ValueError")
-    attempts = {k: os.path.getsize(os.path.join(tally, k)) for k in os.listdir(tally)}
-    assert attempts == {always.key: 2, once.key: 2, raises.key: 1}
-    assert sorted(out.retried) == sorted([always.key, once.key])
-    assert sorted(out.errors) == sorted([always.key, raises.key])
+    by = {r["case"]: r["status"] for r in out.rows}
+    print(json.dumps({"always": by[always.key], "once": by[once.key], "raises": by[raises.key],
+                      "attempts": [os.path.getsize(os.path.join(tally, c.key)) for c in (always, once, raises)],
+                      "retried": sorted(out.retried) == sorted([always.key, once.key]),
+                      "errors": sorted(out.errors) == sorted([always.key, raises.key])}))
+
+
+if __name__ == "__main__":
+    main(sys.argv[1], json.loads(sys.argv[2]))
+"""
+
+
+def test_lost_worker_is_retried_a_bounded_number_of_times(tmp_path):
+    """Runners that kill their own worker process: once (then run the case), always, or raise an exception.
+    In a process of its own (a LocalCluster's worker processes under pytest's output capture hang)."""
+    import json
+
+    script = tmp_path / "lost.py"
+    script.write_text(LOST_WORKER_SCRIPT)
+    proc = subprocess.run([sys.executable, str(script), str(tmp_path), json.dumps(BASE)], capture_output=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr.decode()[-3000:]
+    got = json.loads(proc.stdout.decode().strip().splitlines()[-1])
+    assert got["once"] == "complete"
+    assert got["always"].startswith("error: worker lost (2 attempts)")
+    assert got["raises"].startswith("error: task: ValueError")
+    assert got["attempts"] == [2, 2, 1]  # always: 1 + 1 retry; once: died, then ran; raises: never retried
+    assert got["retried"] and got["errors"]
 
 
 def _wait_rows(folder, n, proc, seconds):
@@ -601,3 +624,26 @@ def test_sigkill_of_a_worker_of_a_command_line_cluster_mid_study(tmp_path):
             except ProcessLookupError:
                 pass
             p.wait()
+
+
+@pytest.mark.slow
+def test_bench_sweep_ladder_reports_each_size(tmp_path):
+    proc = _cli("bench", "--sweep", "--ladder", "4,12", "-o", str(tmp_path))
+    out, err = proc.communicate(timeout=900)
+    assert proc.returncode == 0, err.decode()
+    text = (tmp_path / "sweep_ladder.md").read_text()
+    rows = [line.split("|")[1:-1] for line in text.splitlines() if line.startswith("| ") and line[2].isdigit()]
+    assert [int(r[0]) for r in rows] == [4, 12]
+    for r in rows:
+        cells = [c.strip() for c in r]
+        assert cells[-1] == "0"  # every case complete
+        assert cells[-3] == "0"  # the resume opened no archive: the table vouched for all
+        assert float(cells[-2]) > 0  # the client's peak memory
+        assert np.isfinite(float(cells[4]))  # overhead per case
+    assert "overhead per case at 12 cases / at 4 cases" in text
+
+
+def test_bench_ladder_sizes_are_checked(tmp_path, capsys):
+    assert cli.main(["bench", "--sweep", "--ladder", "100,x", "-o", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("dedae: error: --ladder")
