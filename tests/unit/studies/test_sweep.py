@@ -182,20 +182,23 @@ def _done_rows(folder) -> int:
 
 def test_kill_midway_then_rerun_computes_only_the_missing(tmp_path, client):
     folder = tmp_path / "k"
-    base = {**BASE, "time": {"t_end": 2.0, "outputs": 5}, "numerics": {"cells": 24}}
+    # cases long enough (about a second each) that the sweep is still running when two have finished
+    base = {**BASE, "time": {"t_end": 10.0, "outputs": 5}, "numerics": {"cells": 64}}
     study = {"name": "k", "base": base, "vary": {"air.chamber_volume": [150, 250, 350, 450, 550, 650, 750, 850]},
              "folder": str(folder)}
     f = tmp_path / "k.yaml"
     import yaml
     f.write_text(yaml.safe_dump(study))
+    st = sweep.load_study(study)
     proc = _cli("sweep", str(f), "--workers", "2", "--no-plots")
     deadline = time.monotonic() + 240
-    while _done_rows(folder) < 2 and proc.poll() is None and time.monotonic() < deadline:
+    # the case archives, not the table: the table is rewritten at most every few seconds
+    while (sum(sweep.is_done(c.archive) for c in st.cases) < 2 and proc.poll() is None
+           and time.monotonic() < deadline):
         time.sleep(0.2)
     assert proc.poll() is None, proc.communicate()
     os.killpg(proc.pid, signal.SIGKILL)  # the whole tree: main process, nanny and workers
     proc.wait()
-    st = sweep.load_study(study)
     done_before = {c.key for c in st.cases if sweep.is_done(c.archive)}
     assert 2 <= len(done_before) < len(st.cases)
     for c in st.cases:  # every archive on disk is readable with an honest status
