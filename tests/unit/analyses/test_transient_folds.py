@@ -72,10 +72,11 @@ def test_fig07_vc5000_one_snap_at_the_fold_converging_with_the_grid():
     and the volumes on either side converge at the discretisation's second order to the references' values
     (Richardson from 40 and 80 cells within 1e-4 in t and 1e-3 in V before the snap; the landed state's V
     converges more slowly on these coarse grids: 9.069 and 9.104 at 40 and 80 cells, 9.1143 at 200, so its
-    40/80 extrapolation is held to 3e-3)."""
+    40/80 extrapolation is held to 3e-3). At rtol 1e-6, so that the tolerance's share of the fold time
+    (about 1.3e-4 at rtol 1e-5: 4.41097 against 4.41110 at 80 cells) stays below the grid's."""
     found = {}
     for cells in (40, 80):
-        res = _run("fig07_relax_fixed_vc5000", cells, 1e-5)
+        res = _run("fig07_relax_fixed_vc5000", cells, 1e-6)
         assert res.status == "complete"
         (snap,) = _snaps(res)
         found[cells] = (snap.t, snap.data["V_before"], snap.data["V_after"])
