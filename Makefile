@@ -34,7 +34,7 @@ hard: $(STAMP)
 	$(BIN)/python -m pytest -q -m hard
 
 figures: $(STAMP)
-	$(BIN)/python -m dedae.figures outputs/figures
+	$(BIN)/python -m dedae.studies.figures outputs/figures
 
 studies: $(STAMP)
 	$(BIN)/dedae sweep configs/study_fig12_fig15.yaml

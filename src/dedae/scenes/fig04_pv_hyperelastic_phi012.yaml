@@ -1,5 +1,5 @@
 # Paper fig. 4: hyperelastic (k = 1) p-V equilibrium curve at phi = 0.12; gas line through p0 = 1.9 (Vc 525;
-# the Vc 275 line is drawn by dedae.figures from the same V0).
+# the Vc 275 line is drawn by dedae.studies.figures from the same V0).
 name: fig04_pv_hyperelastic_phi012
 analysis: curve
 material: {k: 1, jlim: 270}

@@ -1,5 +1,5 @@
 # Paper fig. 6: viscoelastic (k = 0.5) p-V curve, long-time limit (xi = l), phi = 0;
-# gas lines Vc 500 (here) and 5000 (drawn by dedae.figures) through p0 = 1.2.
+# gas lines Vc 500 (here) and 5000 (drawn by dedae.studies.figures) through p0 = 1.2.
 name: fig06_pv_long
 analysis: curve
 material: {k: 0.5, jlim: 270}

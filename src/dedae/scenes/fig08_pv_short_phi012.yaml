@@ -1,5 +1,5 @@
 # Paper fig. 8: viscoelastic (k = 0.5) p-V curve, short-time limit, phi = 0.12; gas lines Vc 525 (here)
-# and 275 (drawn by dedae.figures) through p0 = 1.9.
+# and 275 (drawn by dedae.studies.figures) through p0 = 1.9.
 name: fig08_pv_short_phi012
 analysis: curve
 material: {k: 0.5, jlim: 270}
