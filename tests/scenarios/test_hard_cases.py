@@ -213,7 +213,11 @@ def test_k0_transient_creeps_to_the_gas_and_says_there_is_no_long_time_equilibri
     res, _ = run_archived(tmp_path, "k0", {"material": {"k": 0.0}, "air": {"p0": 1.2},
                                            "numerics": {"cells": pick(level, 16, 60)},
                                            "time": {"t_end": pick(level, 5.0, 20.0), "outputs": 11}})
-    assert res.status == "complete" and "no long-time equilibrium" in res.info["long_time"]
+    # the gauge pressure decays exponentially (2e-14 of p0 by t = 19 at 60 cells): with nothing else to carry the
+    # membrane, its tension goes with it, and a run that gets there ends at the slack state, honestly
+    assert res.status == "complete" or (res.status.startswith("stopped: slack")
+                                        and res.scalars["p"][-1] < 1e-9 * res.scalars["p"][0]), res.status
+    assert "no long-time equilibrium" in res.info["long_time"]
     assert_gas_law(res, 525.0)
     assert_lyapunov(res)
     C = res.info["gas_lines"][0]["C"]
@@ -399,20 +403,21 @@ def test_snap_with_no_landing_below_the_lock_is_a_runaway(tmp_path):
 
 # ----------------------------------------------------------------------------- repeated snaps, hysteresis
 
-def test_repeated_snap_throughs_in_one_run(tmp_path, level):
-    """Full: phi = 0.15 held at Vc = 400, where the creep reaches a fold, the balloon snaps onto a shallow state,
-    creeps on and snaps again a t_v later. Coarse: relaxation with no voltage, k = 0.5, p0 = 1.2, Vc = 5000
-    (fig. 7b), which has ONE snap (the independent references of issue 13; the first of the two this case
-    used to expect was a fold extrapolated too early, landing on the same branch). Every jump grows V and
-    lowers G; V grows in between."""
+def test_snap_then_creep_with_no_false_second_snap(tmp_path, level):
+    """Full: phi = 0.15 held at Vc = 400: the creep reaches a fold at t = 0.0465, the balloon snaps onto a
+    shallow state and creeps on towards zero gauge pressure with no second fold. (Earlier versions recorded a
+    second 'snap' at t = 1.179, V 10.189 -> 10.215 at a gauge pressure of 0.015, G unchanged to 4e-7 of
+    itself: the fold extrapolated from the indicator's fall towards slack, the artefact of issue 13; the
+    arclength leg meets no fold there.) Coarse: relaxation with no voltage, k = 0.5, p0 = 1.2, Vc = 5000
+    (fig. 7b), which has ONE snap (the independent references). Every jump grows V and lowers G; V grows
+    after it."""
     if level == "coarse":
         cfg = {"air": {"p0": 1.2, "chamber_volume": 5000.0}, "numerics": {"cells": 16},
                "time": {"t_end": 5.0, "outputs": 6}}
-        count, gap = 1, 0.0
     else:
         cfg = {"voltage": {"phi": 0.15}, "air": {"chamber_volume": 400.0}, "numerics": {"cells": 60},
                "time": {"t_end": 1.2, "outputs": 4}}
-        count, gap = 2, 0.5
+    count, gap = 1, 0.0
     res, _ = run_archived(tmp_path, "twice", cfg)
     assert res.status == "complete"
     s = snaps(res)
@@ -425,19 +430,26 @@ def test_repeated_snap_throughs_in_one_run(tmp_path, level):
 
 
 @pytest.mark.hard
-def test_snap_relax_fully_snap_again_under_a_table_program(tmp_path):
-    """phi up to 0.13 (snap), held, down to 0 and held (the balloon relaxes), up again: a second snap at the
-    same voltage within 5 %."""
+def test_snap_then_voltage_off_and_on_again_under_a_table_program(tmp_path):
+    """phi up to 0.13 (snap at phi ~ 0.103), held, down to 0 and held, up again. The snapped balloon does not
+    come back: at phi = 0 it keeps creeping outwards (V grows from t = 4 to 6, far above the first snap's
+    V_before), so the second ramp raises it smoothly, with no second fold. (Earlier versions recorded a second
+    'snap' at t = 6.795, V 5.944 -> 6.005 with G unchanged to 6e-10 of itself: the fold extrapolated from the
+    indicator, the artefact of issue 13.)"""
     table = [[0, 0], [1, 0.13], [3, 0.13], [4, 0], [6, 0], [7, 0.13], [8, 0.13]]
     res, _ = run_archived(tmp_path, "twice_table", {"voltage": {"program": "table", "table": table},
                                                     "air": {"chamber_volume": 275.0}, "numerics": {"cells": 16},
                                                     "time": {"t_end": 8.0, "outputs": 17}})
     assert res.status == "complete"
     s = snaps(res)
-    assert len(s) == 2 and 0 < s[0].t < 1 and 6 < s[1].t < 7
-    for e in s:
-        assert e.data["V_after"] > e.data["V_before"] and e.data["G_after"] < e.data["G_before"]
-    assert s[1].phi == pytest.approx(s[0].phi, rel=0.05)
+    assert len(s) == 1 and 0 < s[0].t < 1 and s[0].phi == pytest.approx(0.1034, abs=2e-3)
+    e = s[0]
+    assert e.data["V_after"] > e.data["V_before"] and e.data["G_after"] < e.data["G_before"]
+    t, V = res.t, res.scalars["V"]
+    off = (t >= 4.0) & (t <= 6.0)
+    assert np.all(np.diff(V[off]) > 0) and V[off][0] > e.data["V_before"]  # creeping outwards at phi = 0
+    again = t >= 6.0
+    assert np.all(np.diff(V[again][t[again] <= 7.0]) > 0)  # the second ramp raises it with no jump
 
 
 def test_voltage_up_and_down_is_hysteretic(tmp_path, level):
