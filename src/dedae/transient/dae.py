@@ -118,6 +118,17 @@ def _jacobian_kernel(hess, vhess, p, valid, dl1, dl2, l1, l2, w, h11, h12, h22, 
         k += 1
 
 
+@dataclass(frozen=True)
+class DashpotPush:
+    """The algebraic rows' sensitivity at one state (:meth:`BalloonDAE.dashpot_push`): ``stiffness`` E_a (the
+    Jacobian's algebraic rows and columns at cj = 0), ``push`` E_zeta r + E_t (how the dashpots' rates and the
+    voltage's ramp move the balance), ``rates`` r (zeta1 then zeta2, the differential states' order)."""
+
+    stiffness: sp.csc_matrix
+    push: np.ndarray
+    rates: np.ndarray
+
+
 class BalloonDAE:
     """Residual, Jacobian and consistent derivatives of the balloon DAE for one scene."""
 
@@ -150,7 +161,7 @@ class BalloonDAE:
         z -> 0, so a relative test asks there for ``atol`` absolute. Where the meridional tension is small the shape
         is very sensitive to the dashpots (dq/dzeta ~ 1/sigma1), tolerance-level errors of zeta show in those z as
         errors far above ``atol``, and IDA stalls at order one with tiny steps (the approach to slack of the fig. 12
-        ramp K = 0.5, Vc = 525: 10,795 steps with atol on the coordinates, a few hundred with this floor)."""
+        ramp K = 0.5, Vc = 525: 10,795 steps with atol on the coordinates, 4,755 with this floor)."""
         tol = np.full(self.layout.size, float(atol))
         tol[: self.layout.n_shape] = max(float(atol), float(rtol) * POSITION_SCALE)
         return tol
@@ -194,7 +205,6 @@ class BalloonDAE:
         rows, cols = [mem.h_rows], [mem.h_cols]
         # q rows, zeta columns and zeta rows, q columns: (nb, nc, 4) each, masked by valid dofs
         vmask = np.broadcast_to(valid, (nb, nc, 4))
-        self._vmask = vmask
         qd = np.broadcast_to(dofs, (nb, nc, 4))
         for zidx in (z1_idx, z2_idx):
             zc = np.broadcast_to(zidx[:, :, None], (nb, nc, 4))
@@ -258,24 +268,28 @@ class BalloonDAE:
         return J
 
     # ------------------------------------------------------------------ consistent start
+    def dashpot_push(self, t, y) -> "DashpotPush":
+        """d/dt of the algebraic rows at (t, y) along the dashpots' rates: E_a a' + push = 0 gives the algebraic
+        derivatives (:meth:`consistent_yp`), and [E_a, push] is the arclength leg's system (transient/fold.py)."""
+        L = self.layout
+        mem = self.membrane
+        q = self.split(y)[0]
+        ct, _ = self._evaluate(t, y, hessian=False)
+        r1, r2 = dashpot_rates(mem.material, ct.resp)
+        rates = np.concatenate([r1.ravel(), r2.ravel()])
+        Ja = self.jacobian_matrix(t, y, 0.0).tocsr()[L.algebraic]
+        push = Ja[:, np.r_[L.zeta1, L.zeta2]] @ rates
+        # explicit time dependence only through phi(t), in the force rows (the first n_shape algebraic ones)
+        push[: L.n_shape] += mem.electric_gradient(q, self.voltage(t)) * self.voltage.rate_at(t)
+        return DashpotPush(stiffness=Ja[:, L.algebraic].tocsc(), push=push, rates=rates)
+
     def consistent_yp(self, t, y) -> np.ndarray:
         """yp with the dashpot rates and the algebraic derivatives from d/dt of the algebraic equations."""
         import scipy.sparse.linalg as spla
 
         L = self.layout
-        mem = self.membrane
-        q = self.split(y)[0]
-        phi = self.voltage(t)
-        ct, _ = self._evaluate(t, y, hessian=False)
-        r1, r2 = dashpot_rates(mem.material, ct.resp)
+        d = self.dashpot_push(t, y)
         yp = np.zeros(L.size)
-        yp[L.zeta1] = r1.ravel()
-        yp[L.zeta2] = r2.ravel()
-        J = self.jacobian_matrix(t, y, 0.0)
-        alg = L.algebraic
-        dif = np.r_[L.zeta1, L.zeta2]
-        rhs = -(J[alg][:, dif] @ yp[dif])
-        # explicit time dependence only through phi(t), in the force rows (the first n_shape algebraic ones)
-        rhs[: L.n_shape] -= mem.electric_gradient(q, phi) * self.voltage.rate_at(t)
-        yp[alg] = spla.spsolve(J[alg][:, alg].tocsc(), rhs)
+        yp[np.r_[L.zeta1, L.zeta2]] = d.rates
+        yp[L.algebraic] = spla.spsolve(d.stiffness, -d.push)
         return yp

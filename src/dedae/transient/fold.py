@@ -24,7 +24,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import brentq
 
-from dedae.model.material import InadmissibleState, dashpot_rates
+from dedae.model.material import InadmissibleState
 from dedae.transient.dae import BalloonDAE
 
 #: the Newton correction's rate per unit arclength: drift off E = 0 decays like exp(-RELAX s / leg length)
@@ -79,19 +79,13 @@ class ArclengthLeg:
         L = dae.layout
         y, t = Y[:-1], float(Y[-1])
         n_s = L.n_shape
-        q, z1, z2 = dae.split(y)
-        ct = dae.membrane.cell_terms(q, z1, z2, dae.voltage(t), hessian=False)
-        if np.any(~np.isfinite(ct.grad)):
-            raise InadmissibleState("Gent lock or non-positive stretch on the arclength leg")
-        r1, r2 = dashpot_rates(dae.membrane.material, ct.resp)
-        r = np.concatenate([r1.ravel(), r2.ravel()])
-        J = dae.jacobian_matrix(t, y, 0.0).tocsr()
-        Jaa = J[alg][:, alg]
-        b = J[alg][:, dif] @ r  # the dashpots' push on the balance
-        b[:n_s] += dae.membrane.electric_gradient(q, dae.voltage(t)) * dae.voltage.rate_at(t)
         res = np.zeros(L.size)
         dae.residual(t, y, np.zeros(L.size), res)
+        if not np.all(np.isfinite(res)):
+            raise InadmissibleState("Gent lock or non-positive stretch on the arclength leg")
         E = res[alg]
+        d = dae.dashpot_push(t, y)
+        r, Jaa, b = d.rates, d.stiffness, d.push
         na = len(alg)
         if self.orient is None:
             row = np.zeros(na + 1)
@@ -106,7 +100,7 @@ class ArclengthLeg:
         corr = lu.solve(np.concatenate([-E, [0.0]]))
         norm = np.sqrt(ta[-1] ** 2 + float(self.w @ ta[:n_s] ** 2))
         ta /= norm
-        self.orient = ta * np.concatenate([np.ones(na), [1.0]])
+        self.orient = ta
         dY = np.zeros(L.size + 1)
         dY[alg] = ta[:-1]
         dY[dif] = r * ta[-1]
