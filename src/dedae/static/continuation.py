@@ -260,26 +260,15 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
 
 
 @dataclass(frozen=True)
-class VoltageFold:
+class VoltageFold(CurveFold):
     """A voltage fold of a path at frozen dashpots and fixed gas: the extremum of phi along the equilibrium
     branch (``maximum``: phi is largest there, the end of a rising path's stable branch), where the Hessian
     of G turns singular. ``morse_before``/``morse_after``: negative eigenvalues of the Hessian of G (with the
-    gas term) on the path's side and on the far side; ``q`` its shape."""
-
-    phi: float
-    V: float
-    p: float
-    pole_stretch: float
-    maximum: bool
-    morse_before: int
-    morse_after: int
-    q: np.ndarray
+    gas term) on the path's side and on the far side; ``q`` its shape. The fields are a pressure fold's."""
 
     def as_row(self) -> dict:
-        """The fold as event data (no shape)."""
-        return {"V": self.V, "p": self.p, "pole_stretch": self.pole_stretch,
-                "extremum": "maximum" if self.maximum else "minimum", "parameter": "phi",
-                "morse_index_before": int(self.morse_before), "morse_index_after": int(self.morse_after)}
+        """The fold as event data (no shape), marked as a fold in phi."""
+        return {**super().as_row(), "parameter": "phi"}
 
 
 def potential_morse_index(problem: EquilibriumProblem, q) -> int:
