@@ -1,8 +1,11 @@
 """The paper's multi-run figures (figs. 4-17) drawn from the Results of the shipped scenes.
 
-``draw_all(runs, outdir)`` draws every figure whose runs are present; ``runs`` maps a scene name to
-``{"result": Result, "config": Config, ...}`` (what :func:`dedae.studies.figures.run_all` returns). ``notes`` collects
-what the figures' summary reports beside them.
+Each figure has a builder (``fig04`` ... ``fig11``, ``ramp_volume_voltage``, ``ramp_shapes``, ``ramp_stresses``)
+that draws into the caller's axes (``ax=``, in the shape its docstring gives) or into a new figure, and returns the
+Figure, so that a panel can go into a figure of one's own; ``runs`` maps a scene name to
+``{"result": Result, "config": Config, ...}`` (what :func:`dedae.studies.figures.run_all` returns), and a missing
+scene leaves its curves out. :func:`draw_all` writes every figure of :data:`PAPER_FIGURES` (png, pdf or svg);
+``notes`` collects what the figures' summary reports beside them.
 """
 
 from __future__ import annotations
@@ -10,7 +13,9 @@ from __future__ import annotations
 import json
 import math
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -25,13 +30,9 @@ GAS_FIG4 = ((525.0, 1.9), (275.0, 1.9))
 GAS_FIG6 = ((500.0, 1.2), (5000.0, 1.2))
 
 
-def _new(nrows=1, ncols=1, figsize=(6.0, 4.5), **kw):
-    return C.new_figure(nrows, ncols, figsize=figsize, **kw)
-
-
-def _save(fig, path) -> str:
+def _save(fig, path, dpi=None) -> str:
     try:
-        return C.save(fig, path)
+        return C.save(fig, path, dpi=dpi)
     finally:
         C.release(fig)
 
@@ -197,8 +198,12 @@ def _field_panels(axes, items, names=("l1", "l2", "sigma1", "sigma2")):
 
 
 # ============================================================================================ figures
+# Each builder draws one figure of the paper into ``ax`` (the caller's axes, in the shape its docstring gives) or,
+# without ``ax``, into a new figure, and returns the Figure; :func:`draw_all` writes them.
 
-def fig04(runs, out, notes):
+
+def fig04(runs, notes=None, ax=None):
+    """Fig. 4: the hyperelastic p-V curves of the fig04 scenes and the gas lines; ``ax``: 2 axes (whole, zoom)."""
     names = [n for n in sorted(runs) if n.startswith("fig04_")]
     curves, folds, V0 = [], [], float("nan")
     for n in sorted(names, key=lambda n: float(runs[n]["config"].get("voltage.phi"))):
@@ -210,26 +215,28 @@ def fig04(runs, out, notes):
         V0 = _v0(r, 1.9) if not math.isfinite(V0) else V0
     gas = [_gas_line(V0, vc, p0, label=rf"{k + 1}: gas, $V_c$ = {vc:g}, $p_0$ = {p0:g}")
            for k, (vc, p0) in enumerate(GAS_FIG4)] if math.isfinite(V0) else []
-    fig, axes = _new(1, 2, figsize=(11.5, 4.6))
+    fig, axes, owned = C.on_axes(ax, 1, 2, figsize=(11.5, 4.6))
     P.draw_pv_curves(axes[0, 0], curves, gas, xlim=(0, 150), ylim=(0, 2.6), folds=folds)
     P.draw_pv_curves(axes[0, 1], curves, gas, xlim=(0, 20), ylim=(0, 2.1), folds=folds)
     axes[0, 0].set_title("fig. 4: hyperelastic (k = 1) p-V curves", fontsize="small")
     axes[0, 1].set_title("zoom V < 20", fontsize="small")
-    return [_save(fig, out / "fig04_pv_hyperelastic.png")]
+    return C.finish(fig, owned)
 
 
-def fig05(runs, out, notes, cache_dir):
-    """The coexisting equilibria at phi = 0.17, p = 1.47 (material and grid of the fig04 phi = 0.17 scene)."""
+def fig05(runs, notes=None, cache_dir=None, ax=None):
+    """Fig. 5: the coexisting equilibria at phi = 0.17, p = 1.47 (material and grid of the fig04 phi = 0.17
+    scene), solved here (cached as JSON in ``cache_dir``); ``ax``: one axes per equilibrium. The equilibria
+    go into ``notes["fig05"]``."""
     from dedae.analyses.scene import grid_from, material_from
     from dedae.static.equilibria import equilibria_at
 
     src = runs.get("fig04_pv_hyperelastic_phi017")
     cfg = src["config"] if src else None
     cells = int(cfg.get("numerics.cells")) if cfg else 80
-    cache = Path(cache_dir) / "fig05_equilibria.json"
+    cache = Path(cache_dir) / "fig05_equilibria.json" if cache_dir is not None else None
     key = {"phi": FIG5_PHI, "p": FIG5_P, "cfg": cfg.yaml if cfg else None}
     rows = None
-    if cache.exists():
+    if cache is not None and cache.exists():
         try:
             d = json.loads(cache.read_text())
             rows = d["rows"] if d.get("key") == key else None
@@ -244,16 +251,21 @@ def fig05(runs, out, notes, cache_dir):
             mat, grid = Material.paper(1.0, 270.0), Grid.graded(cells)
         rows = equilibria_at(mat, grid, FIG5_PHI, FIG5_P)
         rows = [{k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in r.items()} for r in rows]
-        cache.write_text(json.dumps({"key": key, "rows": rows}, default=float))
+        if cache is not None:
+            cache.parent.mkdir(parents=True, exist_ok=True)
+            cache.write_text(json.dumps({"key": key, "rows": rows}, default=float))
     shapes = []
     for k, r in enumerate(rows):
         shapes.append({"x": r["x"], "z": r["z"], "convex": bool(r["convex"]), "V": r["V"],
                        "label": f"{chr(ord('A') + k)} (index {int(r['morse_index'])})"})
-    notes["fig05"] = rows
-    return [_save(P.plot_equilibrium_shapes(shapes, same_scale=False), out / "fig05_equilibria_phi017_p147.png")]
+    if notes is not None:
+        notes["fig05"] = rows
+    return P.plot_equilibrium_shapes(shapes, same_scale=False, ax=ax)
 
 
-def fig06(runs, out, notes):
+def fig06(runs, notes=None, ax=None):
+    """Fig. 6: k = 0.5 short- and long-time p-V curves, the gas lines and the held pressures of fig. 7a;
+    ``ax``: 2 axes (whole, zoom)."""
     s, l = result_of(runs, "fig06_pv_short"), result_of(runs, "fig06_pv_long")
     curves = []
     if s is not None:
@@ -261,48 +273,50 @@ def fig06(runs, out, notes):
     if l is not None:
         c, note = _long_curve(l, runs["fig06_pv_long"]["config"])
         curves.append((c, "long-time limit (xi = l)" + (" [re-traced]" if note else "")))
-        if note:
+        if note and notes is not None:
             notes.setdefault("curve_notes", []).append(note)
     V0 = _v0(s, 1.2)
     gas = [_gas_line(V0, vc, p0, label=rf"{k + 1}: gas, $V_c$ = {vc:g}, $p_0$ = {p0:g}")
            for k, (vc, p0) in enumerate(GAS_FIG6)] if math.isfinite(V0) else []
-    fig, axes = _new(1, 2, figsize=(11.5, 4.6))
-    for ax, xl, yl in ((axes[0, 0], (0, 150), (0, 2.1)), (axes[0, 1], (0, 30), (0, 2.1))):
-        P.draw_pv_curves(ax, curves, gas, xlim=xl, ylim=yl)
+    fig, axes, owned = C.on_axes(ax, 1, 2, figsize=(11.5, 4.6))
+    for a, xl, yl in ((axes[0, 0], (0, 150), (0, 2.1)), (axes[0, 1], (0, 30), (0, 2.1))):
+        P.draw_pv_curves(a, curves, gas, xlim=xl, ylim=yl)
         for n in sorted(runs):
             if n.startswith("fig07_relax_pressure"):
                 ph = runs[n]["config"].get("air.pressure")
-                ax.axhline(float(ph), color="C3", ls="--", lw=0.8)
-                ax.annotate(f"p = {float(ph):g} held (fig. 7a)", (xl[1], float(ph)), xytext=(-110, 3),
-                            textcoords="offset points", fontsize="x-small", color="C3")
+                a.axhline(float(ph), color="C3", ls="--", lw=0.8)
+                a.annotate(f"p = {float(ph):g} held (fig. 7a)", (xl[1], float(ph)), xytext=(-110, 3),
+                           textcoords="offset points", fontsize="x-small", color="C3")
     axes[0, 0].set_title("fig. 6: k = 0.5, phi = 0, short- and long-time limits", fontsize="small")
     axes[0, 1].set_title("zoom V < 30", fontsize="small")
-    return [_save(fig, out / "fig06_pv_short_long.png")]
+    return C.finish(fig, owned)
 
 
-def fig07(runs, out, notes):
+def fig07(runs, notes=None, ax=None):
+    """Fig. 7: relaxation at phi = 0, (a) at held pressure, (b) in fixed air, (c, d) shapes at Vc = 500 and
+    5000; ``ax``: 2 x 2 axes."""
     press = [n for n in sorted(runs) if n.startswith("fig07_relax_pressure")]
     fixed = sorted([n for n in runs if n.startswith("fig07_relax_fixed_vc")],
                    key=lambda n: float(runs[n]["config"].get("air.chamber_volume")))
-    fig, axes = _new(2, 2, figsize=(11.5, 9.0))
+    fig, axes, owned = C.on_axes(ax, 2, 2, figsize=(11.5, 9.0))
     _vt(axes[0, 0], [(result_of(runs, n), f"p = {float(runs[n]['config'].get('air.pressure')):g} (held)")
                      for n in sorted(press, key=lambda n: float(runs[n]["config"].get("air.pressure")))])
     axes[0, 0].set_title("(a) constant pressure, phi = 0", fontsize="small")
     axes[0, 0].set_yscale("log")
     lab = {n: rf"$V_c$ = {float(runs[n]['config'].get('air.chamber_volume')):g}" for n in fixed}
     sel = {}
-    for n, key in (("fig07_relax_fixed_vc500", "c"), ("fig07_relax_fixed_vc5000", "d")):
+    for n in ("fig07_relax_fixed_vc500", "fig07_relax_fixed_vc5000"):
         r = result_of(runs, n)
         if r is not None:
             sel[n] = _shape_times(r)
     _vt(axes[0, 1], [(result_of(runs, n), lab[n]) for n in fixed], marks={lab[n]: sel[n] for n in sel})
     axes[0, 1].set_title("(b) fixed air, p0 = 1.2, phi = 0", fontsize="small")
     axes[0, 1].set_yscale("log")
-    for ax, n, tag in ((axes[1, 0], "fig07_relax_fixed_vc500", "(c)"), (axes[1, 1], "fig07_relax_fixed_vc5000", "(d)")):
+    for a, n, tag in ((axes[1, 0], "fig07_relax_fixed_vc500", "(c)"), (axes[1, 1], "fig07_relax_fixed_vc5000", "(d)")):
         r = result_of(runs, n)
-        _profiles(ax, r, sel.get(n, []), styles=_after_styles(r, sel.get(n, [])))
-        ax.set_title(f"{tag} shapes, {lab.get(n, n)}", fontsize="small")
-    return [_save(fig, out / "fig07_relaxation_phi0.png")]
+        _profiles(a, r, sel.get(n, []), styles=_after_styles(r, sel.get(n, [])))
+        a.set_title(f"{tag} shapes, {lab.get(n, n)}", fontsize="small")
+    return C.finish(fig, owned)
 
 
 def _after_styles(res, idx):
@@ -312,7 +326,8 @@ def _after_styles(res, idx):
     return ["--" if i in after else "-" for i in idx]
 
 
-def fig08(runs, out, notes):
+def fig08(runs, notes=None, ax=None):
+    """Fig. 8: k = 0.5 short- and long-time p-V curves at phi = 0.11 and 0.12; ``ax``: 2 axes (whole, zoom)."""
     curves, folds = [], []
     V0 = float("nan")
     cols = []
@@ -324,7 +339,7 @@ def fig08(runs, out, notes):
                 continue
             if lim == "long":
                 c, note = _long_curve(r, runs[n]["config"])
-                if note:
+                if note and notes is not None:
                     notes.setdefault("curve_notes", []).append(note)
                 fl = [] if note else P.fold_marks(r)  # a re-traced curve: its folds are not the run's
             else:
@@ -336,41 +351,43 @@ def fig08(runs, out, notes):
             cols.append(col if lim == "short" else ("C9" if col == "C0" else "C1"))
     gas = [_gas_line(V0, vc, p0, label=rf"{k + 1}: gas, $V_c$ = {vc:g}, $p_0$ = {p0:g}")
            for k, (vc, p0) in enumerate(GAS_FIG4)] if math.isfinite(V0) else []
-    fig, axes = _new(1, 2, figsize=(11.5, 4.6))
+    fig, axes, owned = C.on_axes(ax, 1, 2, figsize=(11.5, 4.6))
     P.draw_pv_curves(axes[0, 0], curves, gas, xlim=(0, 150), ylim=(0, 2.1), colors=cols, folds=folds)
     P.draw_pv_curves(axes[0, 1], curves, gas, xlim=(0, 20), ylim=(0, 2.1), colors=cols, folds=folds)
     axes[0, 0].set_title("fig. 8: k = 0.5, short/long-time limits with voltage", fontsize="small")
     axes[0, 1].set_title("zoom V < 20", fontsize="small")
-    return [_save(fig, out / "fig08_pv_voltage.png")]
+    return C.finish(fig, owned)
 
 
 def _fig9_names(vc):
     return [(f"fig09_constant_phi{tag}_vc{vc}", phi) for phi, tag in ((0.11, "011"), (0.12, "012"))]
 
 
-def fig09_11(runs, out, notes):
-    written = []
-    # fig. 9: V-t and shapes, a-c Vc 525, d-f Vc 275
-    fig, axes = _new(2, 3, figsize=(15.0, 8.6))
-    sel = {}
+def fig09(runs, notes=None, ax=None):
+    """Fig. 9: V-t and shapes at constant voltage, (a-c) Vc = 525, (d-f) Vc = 275; ``ax``: 2 x 3 axes."""
+    fig, axes, owned = C.on_axes(ax, 2, 3, figsize=(15.0, 8.6))
     for row, vc in enumerate((525, 275)):
         items, marks = [], {}
         for n, phi in _fig9_names(vc):
             r = result_of(runs, n)
             lab = rf"$\Phi$ = {phi:g}"
             items.append((r, lab))
-            sel[n] = _shape_times(r)
-            marks[lab] = sel[n]
+            marks[lab] = _shape_times(r)
         _vt(axes[row, 0], items, marks)
         axes[row, 0].set_title(f"({'ad'[row]}) V-t, Vc = {vc}, p0 = 1.9, k = 0.5", fontsize="small")
         for col, (n, phi) in enumerate(_fig9_names(vc)):
             r = result_of(runs, n)
-            _profiles(axes[row, col + 1], r, sel[n], styles=_after_styles(r, sel[n]))
-            axes[row, col + 1].set_title(f"({'bcef'[2 * row + col]}) shapes, phi = {phi:g}, Vc = {vc}", fontsize="small")
-    written.append(_save(fig, out / "fig09_constant_voltage.png"))
-    # fig. 10: pole stretch and dashpot stretches
-    fig, axes = _new(1, 2, figsize=(11.5, 4.6))
-    for ax, vc, tag in ((axes[0, 0], 525, "(a)"), (axes[0, 1], 275, "(b)")):
+            idx = _shape_times(r)
+            _profiles(axes[row, col + 1], r, idx, styles=_after_styles(r, idx))
+            axes[row, col + 1].set_title(f"({'bcef'[2 * row + col]}) shapes, phi = {phi:g}, Vc = {vc}",
+                                         fontsize="small")
+    return C.finish(fig, owned)
+
+
+def fig10(runs, notes=None, ax=None):
+    """Fig. 10: pole stretch and dashpot stretches against t, (a) Vc = 525, (b) Vc = 275; ``ax``: 2 axes."""
+    fig, axes, owned = C.on_axes(ax, 1, 2, figsize=(11.5, 4.6))
+    for a, vc, tag in ((axes[0, 0], 525, "(a)"), (axes[0, 1], 275, "(b)")):
         for k, (n, phi) in enumerate(_fig9_names(vc)):
             r = result_of(runs, n)
             if r is None:
@@ -378,56 +395,62 @@ def fig09_11(runs, out, notes):
             t = A.output_times(r)
             breaks = [(ib, ia) for _, ib, ia in A.jump_pairs(r)]
             col = f"C{k}"
-            A.plot_series(ax, t, A.scalar(r, "pole_stretch"), breaks, color=col,
-                           label=rf"$\lambda$ pole, $\Phi$ = {phi:g}")
+            A.plot_series(a, t, A.scalar(r, "pole_stretch"), breaks, color=col,
+                          label=rf"$\lambda$ pole, $\Phi$ = {phi:g}")
             if r.branches:  # at the pole xi1 = xi2 by symmetry: one curve there, the pair where they differ
                 away = int(np.argmin(np.abs(np.asarray(r.X_mid) - P.XI_AWAY_X)))
                 xi1 = np.asarray(r.branches["xi1"])[:, 0, :]
                 xi2 = np.asarray(r.branches["xi2"])[:, 0, :]
-                _series(ax, t, xi1[:, 0], breaks, col, rf"$\xi_1 = \xi_2$ pole, $\Phi$ = {phi:g}", "--", 1.2)
-                _series(ax, t, xi1[:, away], breaks, col, rf"$\xi_1$ at $X$ = {P.XI_AWAY_X:g}, $\Phi$ = {phi:g}",
+                _series(a, t, xi1[:, 0], breaks, col, rf"$\xi_1 = \xi_2$ pole, $\Phi$ = {phi:g}", "--", 1.2)
+                _series(a, t, xi1[:, away], breaks, col, rf"$\xi_1$ at $X$ = {P.XI_AWAY_X:g}, $\Phi$ = {phi:g}",
                         "-.", 1.0)
-                _series(ax, t, xi2[:, away], breaks, col, rf"$\xi_2$ at $X$ = {P.XI_AWAY_X:g}, $\Phi$ = {phi:g}",
+                _series(a, t, xi2[:, away], breaks, col, rf"$\xi_2$ at $X$ = {P.XI_AWAY_X:g}, $\Phi$ = {phi:g}",
                         ":", 1.0)
-        ax.set_xlabel(C.LABEL_T)
-        ax.set_ylabel(r"stretch $\lambda$, dashpot stretch $\xi$")
-        ax.set_title(f"{tag} fig. 10: Vc = {vc}", fontsize="small")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize="x-small")
-    written.append(_save(fig, out / "fig10_pole_stretch_xi.png"))
-    # fig. 11: stresses at Vc = 275, at the marked times of fig. 9d
-    fig, axes = _new(2, 2, figsize=(11.0, 8.0))
+        a.set_xlabel(C.LABEL_T)
+        a.set_ylabel(r"stretch $\lambda$, dashpot stretch $\xi$")
+        a.set_title(f"{tag} fig. 10: Vc = {vc}", fontsize="small")
+        a.grid(alpha=0.3)
+        a.legend(fontsize="x-small")
+    return C.finish(fig, owned)
+
+
+def fig11(runs, notes=None, ax=None):
+    """Fig. 11: meridional and hoop stresses at Vc = 275 at the states marked in fig. 9 (rows phi = 0.11,
+    0.12); ``ax``: 2 x 2 axes."""
+    fig, axes, owned = C.on_axes(ax, 2, 2, figsize=(11.0, 8.0))
     for row, (n, phi) in enumerate(_fig9_names(275)):
         r = result_of(runs, n)
         if r is None:
             continue
-        idx = sel.get(n, [])
+        idx = _shape_times(r)
         sty = _after_styles(r, idx)
         cols = C.palette(len(idx))
         for col, name in enumerate(("sigma1", "sigma2")):
-            ax = axes[row, col]
-            a = np.asarray(r.cells[name])
+            a = axes[row, col]
+            field = np.asarray(r.cells[name])
             for j, i in enumerate(idx):
-                ax.plot(r.X_mid, a[i], ls=sty[j], color=cols[j], lw=1.3, label=f"{j + 1}: " + A.label_t(r, i))
-            ax.axhline(0.0, color="0.5", lw=0.8)
-            ax.set_ylabel(C.LABEL_CELL[name])
-            ax.set_xlabel(C.LABEL_XREF)
-            ax.grid(alpha=0.3)
-            ax.set_title(f"({'abcd'[2 * row + col]}) phi = {phi:g}, Vc = 275", fontsize="small")
+                a.plot(r.X_mid, field[i], ls=sty[j], color=cols[j], lw=1.3, label=f"{j + 1}: " + A.label_t(r, i))
+            a.axhline(0.0, color="0.5", lw=0.8)
+            a.set_ylabel(C.LABEL_CELL[name])
+            a.set_xlabel(C.LABEL_XREF)
+            a.grid(alpha=0.3)
+            a.set_title(f"({'abcd'[2 * row + col]}) phi = {phi:g}, Vc = 275", fontsize="small")
         axes[row, 0].legend(fontsize="x-small")
-    written.append(_save(fig, out / "fig11_stresses_vc275.png"))
-    return written
+    return C.finish(fig, owned)
 
 
-def fig_ramps(runs, out, notes, vc, figs):
-    f_vphi, f_shapes, f_stress = figs
-    names = [(f"fig{f_vphi}_ramp_K1_vc{vc}", "K = 1"), (f"fig{f_vphi}_ramp_K05_vc{vc}", "K = 0.5"),
-             (f"fig{f_vphi}_quasistatic_vc{vc}", "hyperelastic (quasi-static)")]
-    items = [(result_of(runs, n), lab) for n, lab in names]
-    written = []
-    # V-phi
-    fig, axes = _new(1, 1, figsize=(6.8, 5.0))
-    ax = axes[0, 0]
+def _ramp_items(runs, vc, fig_no):
+    names = [(f"fig{fig_no}_ramp_K1_vc{vc}", "K = 1"), (f"fig{fig_no}_ramp_K05_vc{vc}", "K = 0.5"),
+             (f"fig{fig_no}_quasistatic_vc{vc}", "hyperelastic (quasi-static)")]
+    return [(result_of(runs, n), lab) for n, lab in names]
+
+
+def ramp_volume_voltage(runs, vc, fig_no, ax=None):
+    """Figs. 12 and 15: V against phi for the two ramp rates and the quasi-static path at chamber volume ``vc``
+    (scenes ``fig{fig_no}_*_vc{vc}``), snaps dashed, the critical voltages marked; ``ax``: one axes."""
+    items = _ramp_items(runs, vc, fig_no)
+    fig, axes, owned = C.on_axes(ax, 1, 1, figsize=(6.8, 5.0))
+    a = axes[0, 0]
     cols = C.palette(len(items))
     for k, (r, lab) in enumerate(items):
         if r is None or len(r.t) == 0:
@@ -438,74 +461,111 @@ def fig_ramps(runs, out, notes, vc, figs):
         clab = ""
         if crit:
             clab = f" (critical {'snap' if crit['kind'] == 'snap_through' else 'max dV/dphi'} at phi = {crit['phi']:.4f})"
-        A.plot_series(ax, phi, V, [(ib, ia) for _, ib, ia in snaps], color=cols[k], label=lab + clab)
+        A.plot_series(a, phi, V, [(ib, ia) for _, ib, ia in snaps], color=cols[k], label=lab + clab)
         for ev, ib, ia in snaps:
             pb, pa, Vb, Va = A.jump_values(r, ev, ib, ia, "phi")
             if Vb is not None and Va is not None:
-                ax.plot([pb, pa], [Vb, Va], ls="--", color=cols[k], lw=1.1)
-                ax.plot([pb], [Vb], "o", color=cols[k], ms=4)
+                a.plot([pb, pa], [Vb, Va], ls="--", color=cols[k], lw=1.1)
+                a.plot([pb], [Vb], "o", color=cols[k], ms=4)
         if crit and crit.get("kind") == "steepest_growth":
-            ax.plot([crit["phi"]], [crit["V"]], "*", color=cols[k], ms=10, mec="k")
+            a.plot([crit["phi"]], [crit["V"]], "*", color=cols[k], ms=10, mec="k")
         if r.status != "complete":
-            ax.plot([phi[-1]], [V[-1]], "x", color=cols[k], ms=8,
-                    label=f"end of {lab}: {r.status.split('(')[0].split(' at t')[0][:48]}")
-    ax.set_xlabel(C.LABEL_PHI)
-    ax.set_ylabel(C.LABEL_V)
-    ax.grid(alpha=0.3)
-    ax.plot([], [], "*", color="0.5", mec="k", ms=9, label="steepest growth max dV/dphi (run's critical)")
-    ax.legend(fontsize="x-small", loc="upper left")
-    ax.set_title(f"fig. {f_vphi}: voltage ramps, Vc = {vc}, p0 = 1.9", fontsize="small")
-    written.append(_save(fig, out / f"fig{f_vphi}_volume_voltage_vc{vc}.png"))
-    # shapes before / after
-    fig, axes = _new(1, 3, figsize=(14.0, 4.6))
-    stress_items = []
-    for k, (r, lab) in enumerate(items):
-        ib, ia, kind = _before_after(r)
-        ax = axes[0, k]
+            a.plot([phi[-1]], [V[-1]], "x", color=cols[k], ms=8,
+                   label=f"end of {lab}: {r.status.split('(')[0].split(' at t')[0][:48]}")
+    a.set_xlabel(C.LABEL_PHI)
+    a.set_ylabel(C.LABEL_V)
+    a.grid(alpha=0.3)
+    a.plot([], [], "*", color="0.5", mec="k", ms=9, label="steepest growth max dV/dphi (run's critical)")
+    a.legend(fontsize="x-small", loc="upper left")
+    a.set_title(f"fig. {fig_no}: voltage ramps, Vc = {vc}, p0 = 1.9", fontsize="small")
+    return C.finish(fig, owned)
+
+
+def _ramp_before_after(runs, vc, fig_no):
+    """[(result, label, (ib, ia, kind))] of the ramps of figs. 12/15: the states around each critical event."""
+    return [(r, lab, _before_after(r)) for r, lab in _ramp_items(runs, vc, fig_no)]
+
+
+def ramp_shapes(runs, vc, fig_no, ax=None):
+    """Figs. 13 and 16: shapes before and after the critical event of each ramp (``fig_no`` of its V-phi
+    figure: 12 or 15); ``ax``: 3 axes."""
+    fig, axes, owned = C.on_axes(ax, 1, 3, figsize=(14.0, 4.6))
+    for k, (r, lab, (ib, ia, kind)) in enumerate(_ramp_before_after(runs, vc, fig_no)):
+        a = axes[0, k]
         if ib is None:
-            A.no_data(ax, "no snap-through / growth")
-            ax.set_title(lab, fontsize="small")
-            stress_items.append((None, []))
+            A.no_data(a, "no snap-through / growth")
+            a.set_title(lab, fontsize="small")
             continue
         phis = A.scalar(r, "phi")
-        lbl = lambda j, i, kind=kind, phis=phis: f"{'before' if j == 0 else 'after'} ({kind}), phi = {phis[i]:.4f}, V = {A.scalar(r, 'V')[i]:.3g}"
-        _profiles(ax, r, [ib, ia], styles=["-", "--"], label_fn=lbl)
-        ax.set_title(f"({'abc'[k]}) {lab}, Vc = {vc}", fontsize="small")
-        stress_items.append((r, [(ib, "-", f"{lab}: before"), (ia, "--", f"{lab}: after")]))
-    written.append(_save(fig, out / f"fig{f_shapes}_shapes_vc{vc}.png"))
-    # stretches and stresses
-    fig, axes = _new(2, 2, figsize=(11.0, 8.0))
-    _field_panels(axes, stress_items)
-    fig.suptitle(f"fig. {f_stress}: before (solid) / after (dashed) the snap-through, Vc = {vc}", fontsize="small")
-    written.append(_save(fig, out / f"fig{f_stress}_stresses_vc{vc}.png"))
-    return written
+        lbl = lambda j, i, kind=kind, phis=phis, r=r: (f"{'before' if j == 0 else 'after'} ({kind}), "
+                                                       f"phi = {phis[i]:.4f}, V = {A.scalar(r, 'V')[i]:.3g}")
+        _profiles(a, r, [ib, ia], styles=["-", "--"], label_fn=lbl)
+        a.set_title(f"({'abc'[k]}) {lab}, Vc = {vc}", fontsize="small")
+    return C.finish(fig, owned)
+
+
+def ramp_stresses(runs, vc, fig_no, ax=None):
+    """Figs. 14 and 17: stretches and stresses before (solid) and after (dashed) the critical event of each ramp
+    (``fig_no``: 12 or 15); ``ax``: 2 x 2 axes."""
+    items = []
+    for r, lab, (ib, ia, _) in _ramp_before_after(runs, vc, fig_no):
+        items.append((None, []) if ib is None else (r, [(ib, "-", f"{lab}: before"), (ia, "--", f"{lab}: after")]))
+    fig, axes, owned = C.on_axes(ax, 2, 2, figsize=(11.0, 8.0))
+    _field_panels(axes, items)
+    if owned:  # a caller's figure keeps its own title
+        fig.suptitle(f"fig. {fig_no + 2}: before (solid) / after (dashed) the snap-through, Vc = {vc}",
+                     fontsize="small")
+    return C.finish(fig, owned)
 
 
 # ============================================================================================ summary
 
+@dataclass(frozen=True)
+class PaperFigure:
+    """One figure of the paper: the file stem it is written to and how it is built from the runs."""
 
-def draw_all(runs, outdir, log=print) -> list[str]:
+    stem: str
+    build: Callable  # (runs, notes, outdir) -> Figure
+
+
+#: every figure :func:`draw_all` writes, in the paper's order
+PAPER_FIGURES = (
+    PaperFigure("fig04_pv_hyperelastic", lambda runs, notes, out: fig04(runs, notes)),
+    PaperFigure("fig05_equilibria_phi017_p147", lambda runs, notes, out: fig05(runs, notes, out / "archives")),
+    PaperFigure("fig06_pv_short_long", lambda runs, notes, out: fig06(runs, notes)),
+    PaperFigure("fig07_relaxation_phi0", lambda runs, notes, out: fig07(runs, notes)),
+    PaperFigure("fig08_pv_voltage", lambda runs, notes, out: fig08(runs, notes)),
+    PaperFigure("fig09_constant_voltage", lambda runs, notes, out: fig09(runs, notes)),
+    PaperFigure("fig10_pole_stretch_xi", lambda runs, notes, out: fig10(runs, notes)),
+    PaperFigure("fig11_stresses_vc275", lambda runs, notes, out: fig11(runs, notes)),
+    PaperFigure("fig12_volume_voltage_vc525", lambda runs, notes, out: ramp_volume_voltage(runs, 525, 12)),
+    PaperFigure("fig13_shapes_vc525", lambda runs, notes, out: ramp_shapes(runs, 525, 12)),
+    PaperFigure("fig14_stresses_vc525", lambda runs, notes, out: ramp_stresses(runs, 525, 12)),
+    PaperFigure("fig15_volume_voltage_vc275", lambda runs, notes, out: ramp_volume_voltage(runs, 275, 15)),
+    PaperFigure("fig16_shapes_vc275", lambda runs, notes, out: ramp_shapes(runs, 275, 15)),
+    PaperFigure("fig17_stresses_vc275", lambda runs, notes, out: ramp_stresses(runs, 275, 15)),
+)
+
+
+def draw_all(runs, outdir, log=print, fmt: str = "png", dpi=None, only=None):
+    """Draw every paper figure (or those whose stem starts with one of ``only``) into ``outdir`` as ``fmt``
+    files; returns (paths written, notes for the summary). One broken figure does not hide the others."""
     out = Path(outdir)
     notes: dict = {}
     written = []
-    steps = [("fig04", lambda: fig04(runs, out, notes)),
-             ("fig05", lambda: fig05(runs, out, notes, out / "archives")),
-             ("fig06", lambda: fig06(runs, out, notes)),
-             ("fig07", lambda: fig07(runs, out, notes)),
-             ("fig08", lambda: fig08(runs, out, notes)),
-             ("fig09-11", lambda: fig09_11(runs, out, notes)),
-             ("fig12-14", lambda: fig_ramps(runs, out, notes, 525, (12, 13, 14))),
-             ("fig15-17", lambda: fig_ramps(runs, out, notes, 275, (15, 16, 17)))]
-    for label, fn in steps:
+    for spec in PAPER_FIGURES:
+        if only and not any(spec.stem.startswith(o) for o in only):
+            continue
         t0 = time.perf_counter()
         try:
-            w = fn()
-        except Exception as exc:  # one broken figure must not hide the others
+            fig = spec.build(runs, notes, out)
+            path = _save(fig, out / f"{spec.stem}.{fmt}", dpi=dpi)
+        except Exception as exc:
             import traceback
 
-            log(f"[figures] {label}: FAILED {type(exc).__name__}: {exc}")
+            log(f"[figures] {spec.stem}: FAILED {type(exc).__name__}: {exc}")
             traceback.print_exc()
             continue
-        written += w
-        log(f"[figures] {label}: {', '.join(Path(x).name for x in w)} ({time.perf_counter() - t0:.1f} s)")
+        written.append(path)
+        log(f"[figures] {spec.stem}: {Path(path).name} ({time.perf_counter() - t0:.1f} s)")
     return written, notes

@@ -255,8 +255,9 @@ def summary(runs, out, notes, total_s) -> str:
 # ============================================================================================ main
 
 def main(outdir="outputs/figures", config_dir=None, overrides=(), force=False, workers=None, only=None,
-         log=print) -> dict:
-    """Run every scene (or reuse its archive) and write all figures and summary.md into ``outdir``."""
+         log=print, fmt: str = "png", dpi=None) -> dict:
+    """Run every scene (or reuse its archive) and write all figures (as ``fmt``: png, pdf or svg; ``dpi`` for
+    png) and summary.md into ``outdir``."""
     t0 = time.perf_counter()
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -268,7 +269,7 @@ def main(outdir="outputs/figures", config_dir=None, overrides=(), force=False, w
     runs = run_all(config_dir or default_config_dir(), outdir, overrides, force=force, workers=workers, log=log)
     if only is not None:
         runs = {k: v for k, v in runs.items() if k in only}
-    written, notes = draw_all(runs, outdir, log=log)
+    written, notes = draw_all(runs, outdir, log=log, fmt=fmt, dpi=dpi)
     total = time.perf_counter() - t0
     s = summary(runs, outdir, notes, total)
     log(f"[figures] {len(written)} figures and {Path(s).name} in {outdir}; total wall time {total:.1f} s")
@@ -276,7 +277,7 @@ def main(outdir="outputs/figures", config_dir=None, overrides=(), force=False, w
 
 
 def _cli(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m dedae.figures", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m dedae.studies.figures", description=__doc__.splitlines()[0])
     ap.add_argument("outdir", nargs="?", default="outputs/figures")
     ap.add_argument("--configs", default=None,
                     help="folder of fig*.yaml scenes (default: ./configs if there, else the shipped scenes)")
@@ -284,12 +285,18 @@ def _cli(argv=None) -> int:
     ap.add_argument("--force", action="store_true", help="re-run every scene even if its archive is up to date")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                     help="override for every scene, e.g. numerics.cells=60")
+    ap.add_argument("--format", dest="fmt", choices=("png", "pdf", "svg"), default="png",
+                    help="file format of the figures (default png)")
+    ap.add_argument("--dpi", type=int, default=None, help="resolution of png figures (default: the plots' 130)")
     a = ap.parse_args(argv)
+    if a.dpi is not None and a.dpi <= 0:
+        print(f"dedae: error: --dpi: {a.dpi}; allowed: a positive integer", file=sys.stderr)
+        return 2
     from dedae.io.config import ConfigError
 
     try:
         main(a.outdir, a.configs, tuple(a.overrides), force=a.force, workers=a.workers,
-             log=lambda s: print(s, flush=True))
+             log=lambda s: print(s, flush=True), fmt=a.fmt, dpi=a.dpi)
     except ConfigError as e:
         print(f"dedae: error: {e}", file=sys.stderr)
         return 2

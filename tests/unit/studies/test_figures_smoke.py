@@ -59,11 +59,24 @@ def test_coarse_run_renders_fig9_and_summary(tmp_path):
         assert d["error"] is None and d["result"] is not None
         assert (out / "archives" / f"{d['config'].name}.h5").exists()
         assert d["result"].nodes["x"].shape[1] == 17
-    written = paper.fig09_11(runs, out, {})
-    assert len(written) == 3
+    written, _ = paper.draw_all(runs, out, log=logs.append, only=("fig09", "fig10", "fig11"))
+    assert [Path(w).name for w in written] == ["fig09_constant_voltage.png", "fig10_pole_stretch_xi.png",
+                                               "fig11_stresses_vc275.png"]
     for w in written:
         data = Path(w).read_bytes()
         assert data[:8] == PNG_MAGIC and len(data) > 5000
+    # a builder draws into the caller's axes and returns the caller's figure, lines and all
+    from dedae.plots.common import new_figure
+
+    own, axes = new_figure(2, 3)
+    assert paper.fig09(runs, ax=axes) is own
+    assert all(len(a.lines) > 0 for a in axes[1])  # the Vc = 275 row: the runs given here
+    fresh = paper.fig10(runs)
+    assert fresh is not own and len(fresh.axes) == 2 and len(fresh.axes[1].lines) > 0
+    with pytest.raises(ValueError, match="ax: 3 axes given"):
+        paper.fig11(runs, ax=axes[0])
+    pdf, _ = paper.draw_all(runs, out, log=logs.append, fmt="pdf", only=("fig11",))
+    assert Path(pdf[0]).suffix == ".pdf" and Path(pdf[0]).read_bytes()[:5] == b"%PDF-"
     s = Path(figures.summary(runs, out, {}, 1.0)).read_text()
     assert "fig09_constant_phi012_vc275" in s and "| run |" in s
     # a second pass reuses the archives
