@@ -425,6 +425,13 @@ def cmd_sweep(args) -> int:
 
 def cmd_bench(args) -> int:
     check_output_dir(args.output, "-o")
+    if args.snaps is not None:
+        from dedae.bench import snaps
+
+        if args.snaps < 4:
+            raise ConfigError("--snaps", f"{args.snaps} cells", "an integer >= 4 (the coarse grid; 2N the fine one)")
+        print(snaps.run(args.output, cells=args.snaps, log=lambda s: print(s, file=sys.stderr, flush=True)))
+        return EXIT_OK
     if args.sweep is not None or args.ladder is not None:
         from dedae.bench import sweep as sweep_bench
         from dedae.studies import sweep
@@ -555,6 +562,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "STUDY the scale ladder (cheap studies of --ladder sizes on 2 workers)")
     b.add_argument("--ladder", metavar="SIZES", default=None,
                    help="the scale ladder's study sizes (default 100,1000,10000); with --sweep STUDY: run it too")
+    b.add_argument("--snaps", metavar="N", type=_int, nargs="?", const=40, default=None,
+                   help="instead: every shipped transient scene at N cells (default 40) and 2N, at its rtol, rtol/10 "
+                        "and rtol/100: snap counts and the fold time's convergence (snaps.md)")
     b.set_defaults(func=cmd_bench)
     return p
 
