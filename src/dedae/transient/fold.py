@@ -29,6 +29,14 @@ from dedae.transient.dae import BalloonDAE
 
 #: the Newton correction's rate per unit arclength: drift off E = 0 decays like exp(-RELAX s / leg length)
 RELAX = 20.0
+#: a step of the leg may change the snap-through indicator by at most this fraction of its size there, and by
+#: INDICATOR_FLOOR x the recovery level where it is near zero. A fold pair closer than one step (an S of the
+#: trajectory: ramp K = 0.1, Vc = 275, V 5.209 -> 5.225 at 40 cells, where the indicator dips to about -0.01
+#: of the recovery level) has the same sign of dt/ds at both ends of the step and was stepped over; with the
+#: bound the steps near the indicator's zero are short enough to see dt/ds change sign. A floor of 1/16 still
+#: let that S pass at rtol 1e-6; 1e-3 resolves it at rtol 1e-5 ... 1e-8 for about 40 more leg steps.
+INDICATOR_CHANGE = 0.25
+INDICATOR_FLOOR = 1e-3
 
 
 @dataclass(frozen=True)
@@ -135,12 +143,34 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
 
     v0 = np.sign(state_values(t0, y0))
     fold = _safe(lambda s, Y: leg.tangent(Y)[0][-1])
-    recovered = _safe(lambda s, Y: indicator_of(float(Y[-1]), Y[:-1]) - recovered_at)
+    memo: dict = {}
+
+    def indicator(Y) -> float:
+        # each step end is asked for twice (the recovery event, the step guard) and the guard's start is the last end
+        key = Y.tobytes()
+        if key not in memo:
+            if len(memo) > 8:
+                memo.clear()
+            memo[key] = indicator_of(float(Y[-1]), Y[:-1])
+        return memo[key]
+
+    recovered = _safe(lambda s, Y: indicator(Y) - recovered_at)
     stop = _safe(lambda s, Y: Y[-1] - t_stop)
     # positive while every state-event value keeps its sign from the leg's start
     crossed = _safe(lambda s, Y: float(np.min(np.where(v0 != 0, state_values(float(Y[-1]), Y[:-1]) * v0, 1.0))))
     events = ((fold, -1, "fold"), (recovered, 1, "recovered"), (stop, 1, "stop"), (crossed, -1, "event"))
-    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events)
+    floor = INDICATOR_FLOOR * recovered_at
+
+    def small_turn(Y_a, Y_b) -> bool:
+        # the indicator changes little over a step (relative, or near zero absolute): a step that crosses a
+        # fold pair (an S of the curve, the unstable middle between its ends) changes it a lot though its ends
+        # have the same sign of dt/ds and the same orientation
+        lam_a, lam_b = indicator(Y_a), indicator(Y_b)
+        if not (np.isfinite(lam_a) and np.isfinite(lam_b)):
+            return True
+        return abs(lam_b - lam_a) <= INDICATOR_CHANGE * max(abs(lam_a), abs(lam_b), floor)
+
+    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events, _safe_guard(small_turn))
     if not path.pieces:
         return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
                       np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, message)
@@ -167,6 +197,16 @@ def bracketed_root(f, a: float, b: float) -> float:
     return brentq(f, a, b, xtol=1e-15 * max(1.0, abs(b)), rtol=4 * np.finfo(float).eps)
 
 
+def _safe_guard(fn):
+    """A step guard that accepts where the states cannot be evaluated (the events then decide)."""
+    def accept(Y_a, Y_b):
+        try:
+            return bool(fn(Y_a, Y_b))
+        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+            return True
+    return accept
+
+
 def _safe(fn):
     """An event function that is NaN where the state cannot be evaluated (no crossing is read from it)."""
     def value(s, Y):
@@ -177,9 +217,10 @@ def _safe(fn):
     return value
 
 
-def _integrate(rhs, Y0, s_max, rtol, atol, events):
+def _integrate(rhs, Y0, s_max, rtol, atol, events, accept=None):
     """RK45 in s from 0, step by step, to the first root of ``events`` ((function, direction, name), located by
-    Brent on the step's dense output) or s_max: (reason, s_end, message, path)."""
+    Brent on the step's dense output) or s_max: (reason, s_end, message, path). ``accept(Y_old, Y_new)``: a
+    step it refuses is taken again with a quarter of its length."""
     path = _Path()
     solver = _rk(rhs, 0.0, Y0, s_max, rtol, atol, None)
     g_prev = [fn(0.0, Y0) for fn, _, _ in events]
@@ -199,6 +240,11 @@ def _integrate(rhs, Y0, s_max, rtol, atol, events):
         if solver.status == "failed":
             reason, s_end, message = "failed", s_old, "the arclength integrator failed"
             break
+        if accept is not None and not accept(Y_old, solver.y):
+            h = 0.25 * (solver.t - s_old)
+            if h > 1e-14 * max(1.0, s_old):
+                solver = _rk(rhs, s_old, Y_old, s_max, rtol, atol, h)
+                continue
         dense = solver.dense_output()
         path.add(s_old, solver.t, dense)
         g_new = [fn(solver.t, solver.y) for fn, _, _ in events]

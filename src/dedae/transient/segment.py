@@ -29,6 +29,23 @@ def hermite(a, b, t):
             + s * s * (3 - 2 * s) * yb + s * s * (s - 1) * h * pb)
 
 
+#: A step is kept to this fraction of the time left to a fold as the last two steps' fold indicators predict it.
+#: Near a fold the indicator falls as the square root of the time left (a saddle-node: its square is linear in t),
+#: so a step bounded this way ends before the fold and the indicator's threshold is met at a step's end. Without
+#: it IDA stepped across a small fold (V 5.209 -> 5.225; ramp K = 0.1, Vc = 275) at rtol >= 1e-7: the indicator
+#: dips to zero and back inside one step, and the corrector converged on the far branch.
+FOLD_APPROACH = 0.5
+
+
+def time_to_fold(t_a: float, lam_a: float, t_b: float, lam_b: float) -> float:
+    """The time from ``t_b`` at which lambda^2, linear in t through (t_a, lam_a) and (t_b, lam_b), reaches zero;
+    inf where the indicator does not fall (or is not positive)."""
+    if not (t_b > t_a and lam_b > 0.0 and lam_a > lam_b):
+        return np.inf
+    slope = (lam_b * lam_b - lam_a * lam_a) / (t_b - t_a)
+    return lam_b * lam_b / -slope
+
+
 class EventFunction:
     """IDA's event function of a segment: the five event values at each state IDA asks about, and the
     history of the fold indicator (time, value) that the fold's extrapolation reads."""
@@ -114,6 +131,8 @@ class Segment:
         self.solver.init_step(t0, y0, yp0)
         self.t = t0
         self.last = (t0, y0, yp0)  # the last point returned: outputs between it and the next are interpolated
+        self.indicator_at: tuple[float, float] | None = None  # (t, indicator) at the last accepted step
+        self.fold_bound = np.inf  # no step beyond this time (FOLD_APPROACH)
 
     def advance(self) -> Step:
         """One IDA step."""
@@ -122,6 +141,8 @@ class Segment:
             if self.t < b < t_next:
                 t_next = b
                 break
+        if self.t < self.fold_bound < t_next:
+            t_next = self.fold_bound
         r = self.solver.step(self.t_end, method="onestep", tstop=t_next)
         fired = np.asarray(r.i_events)[-1] if r.i_events is not None else np.zeros(N_EVENTS)
         t = float(r.t)
@@ -132,6 +153,20 @@ class Segment:
         """The step's point becomes the segment's current one (after its outputs were taken)."""
         self.t = step.t
         self.last = (step.t, step.y, step.yp)
+        lam = self._indicator_at(step.t)
+        if lam is None:
+            return
+        if self.indicator_at is not None:
+            left = time_to_fold(*self.indicator_at, step.t, lam)
+            self.fold_bound = step.t + FOLD_APPROACH * left if np.isfinite(left) else np.inf
+        self.indicator_at = (step.t, lam)
+
+    def _indicator_at(self, t: float) -> float | None:
+        """The indicator IDA's event function computed at ``t`` (it evaluates every step's end), if finite."""
+        for tt, lam in reversed(self.events.history):
+            if tt == t:
+                return lam if np.isfinite(lam) else None
+        return None
 
     def interpolate(self, step: Step, t: float) -> np.ndarray:
         """The state at t between the segment's last point and ``step`` (cubic Hermite)."""

@@ -105,3 +105,32 @@ def test_fold_time_converges_with_rtol():
     t = [_snaps(_run("fig07_relax_fixed_vc5000", 40, rtol))[0].t for rtol in (1e-5, 1e-6, 1e-7)]
     assert abs(t[2] - t[1]) < 0.3 * abs(t[1] - t[0])
     assert abs(t[2] - t[1]) < 2e-5
+
+
+# ----------------------------------------------------------------------------- a small fold, not stepped over
+
+def test_time_to_fold_from_the_square_root_law():
+    from dedae.transient.segment import time_to_fold
+
+    # lambda = sqrt(2 (1 - t)): the fold at t = 1
+    lam = lambda t: np.sqrt(2.0 * (1.0 - t))
+    assert time_to_fold(0.5, lam(0.5), 0.9, lam(0.9)) == pytest.approx(0.1, rel=1e-12)
+    assert time_to_fold(0.5, 1.0, 0.9, 1.2) == np.inf  # rising: no fold ahead
+    assert time_to_fold(0.5, 1.0, 0.9, -0.1) == np.inf  # already past the indicator's zero
+
+
+def test_a_small_fold_pair_is_not_stepped_over_at_any_rtol():
+    """The ramp K = 0.1 at Vc = 275 (fig. 15's chamber) passes a small fold: V 5.209 -> 5.225 at 40 cells, with
+    the snap at t = 1.007534 at rtol 1e-8. At rtol 1e-6 and 1e-7 IDA and the arclength leg used to step
+    across the fold pair (the indicator dips through zero and back inside one step; the run reported a
+    steepest growth and no snap). One snap at every rtol, at the same time to the tolerance."""
+    t = []
+    for rtol in (1e-6, 1e-7):
+        res = _run("fig12_ramp_K05_vc525", 40, rtol, voltage={"rate": 0.1}, air={"chamber_volume": 275},
+                   time={"t_end": 1.05, "outputs": 21})
+        (snap,) = _snaps(res)
+        assert snap.data["V_before"] == pytest.approx(5.209, abs=2e-3)
+        assert snap.data["V_after"] - snap.data["V_before"] == pytest.approx(0.0161, abs=4e-3)
+        assert snap.data["G_after"] < snap.data["G_before"]
+        t.append(snap.t)
+    assert t[0] == pytest.approx(1.0075344, abs=2e-5) and t[1] == pytest.approx(1.0075344, abs=5e-6)
