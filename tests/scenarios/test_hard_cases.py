@@ -433,23 +433,28 @@ def test_snap_then_creep_with_no_false_second_snap(tmp_path, level):
 def test_snap_then_voltage_off_and_on_again_under_a_table_program(tmp_path):
     """phi up to 0.13 (snap at phi ~ 0.103), held, down to 0 and held, up again. The snapped balloon does not
     come back: at phi = 0 it keeps creeping outwards (V grows from t = 4 to 6, far above the first snap's
-    V_before), so the second ramp raises it smoothly, with no second fold. (Earlier versions recorded a second
-    'snap' at t = 6.795, V 5.944 -> 6.005 with G unchanged to 6e-10 of itself: the fold extrapolated from the
-    indicator, the artefact of issue 13.)"""
+    V_before). The second ramp raises it to a second, smaller fold at nearly the same voltage (t = 6.795,
+    phi = 0.1034): V 5.949 -> 6.006 at 16 cells, a jump that grows under refinement (0.057, 0.099, 0.107 at 16,
+    32 and 64 cells), so it is the model's, not the grid's. (It is a fold pair closer than one step of the
+    arclength leg: the leg of issue 13 stepped over it and this test asserted one snap; the leg now bounds the
+    indicator's change per step.)"""
     table = [[0, 0], [1, 0.13], [3, 0.13], [4, 0], [6, 0], [7, 0.13], [8, 0.13]]
     res, _ = run_archived(tmp_path, "twice_table", {"voltage": {"program": "table", "table": table},
                                                     "air": {"chamber_volume": 275.0}, "numerics": {"cells": 16},
                                                     "time": {"t_end": 8.0, "outputs": 17}})
     assert res.status == "complete"
     s = snaps(res)
-    assert len(s) == 1 and 0 < s[0].t < 1 and s[0].phi == pytest.approx(0.1034, abs=2e-3)
-    e = s[0]
-    assert e.data["V_after"] > e.data["V_before"] and e.data["G_after"] < e.data["G_before"]
+    assert len(s) == 2
+    first, second = s
+    assert 0 < first.t < 1 and first.phi == pytest.approx(0.1034, abs=2e-3)
+    assert 6 < second.t < 7 and second.phi == pytest.approx(0.1034, abs=2e-3)
+    for e in s:
+        assert e.data["V_after"] > e.data["V_before"] and e.data["G_after"] < e.data["G_before"]
+    assert second.data["V_after"] - second.data["V_before"] == pytest.approx(0.057, abs=0.01)
     t, V = res.t, res.scalars["V"]
     off = (t >= 4.0) & (t <= 6.0)
-    assert np.all(np.diff(V[off]) > 0) and V[off][0] > e.data["V_before"]  # creeping outwards at phi = 0
-    again = t >= 6.0
-    assert np.all(np.diff(V[again][t[again] <= 7.0]) > 0)  # the second ramp raises it with no jump
+    assert np.all(np.diff(V[off]) > 0) and V[off][0] > first.data["V_before"]  # creeping outwards at phi = 0
+    assert second.data["V_before"] > V[off][-1]  # the second ramp raises it to its fold
 
 
 def test_voltage_up_and_down_is_hysteretic(tmp_path, level):
