@@ -18,6 +18,14 @@ from dedae.static.continuation import follow_voltage
 from dedae.static.descent import descend
 from dedae.static.errors import NoConvergence
 from dedae.static.problem import EquilibriumProblem
+from dedae.static.snapcheck import SnapCheck, landing_tolerance, verify_voltage_snap
+
+
+def path_snap_check(scene, problem: EquilibriumProblem, snap) -> SnapCheck | None:
+    """events.verify_snaps: the verdict on a jump of a voltage path (:mod:`dedae.static.snapcheck`), else None."""
+    if not scene.verify_snaps:
+        return None
+    return verify_voltage_snap(problem, snap, V_tol=landing_tolerance(scene.rtol), V_max=scene.runaway_V)
 
 
 def voltage_path(scene) -> list[tuple[float, float]]:
@@ -124,7 +132,7 @@ def _follow_path(scene, prob: EquilibriumProblem, q, rec: Recorder, rows: list, 
         q, prob = followed.q, followed.problem
         for snap in followed.snaps:
             rec.record_snap(_time_of(snap.phi, seg), snap.phi, snap.before, snap.after, z1, z2,
-                            snap.state_before, snap.state_after)
+                            snap.state_before, snap.state_after, path_snap_check(scene, prob, snap))
             if snap.fold is not None:  # the voltage fold the snap starts from, solved for
                 rec.events.append(Event("fold", _time_of(snap.fold.phi, seg), snap.fold.phi, snap.fold.as_row()))
         if scene.snap == "stop" and followed.snaps:

@@ -90,11 +90,15 @@ class Recorder:
         self.step_pole.append(pole_stretch)
         self.step_phi.append(phi)
 
-    def record_snap(self, t, phi, before, after, z1, z2, st_before: dict, st_after: dict) -> None:
-        """Store the states before and after a jump at (t, phi) and record its ``snap_through`` event."""
+    def record_snap(self, t, phi, before, after, z1, z2, st_before: dict, st_after: dict, check=None) -> None:
+        """Store the states before and after a jump at (t, phi) and record its ``snap_through`` event, with the
+        verdict of ``check`` (a :class:`dedae.static.snapcheck.SnapCheck`, events.verify_snaps) in its data."""
         ib = self.store(t, before, z1, z2, st_before["p"], phi)
         ia = self.store(t, after, z1, z2, st_after["p"], phi)
-        self.events.append(snap_event(t, phi, st_before, st_after, ib, ia))
+        event = snap_event(t, phi, st_before, st_after, ib, ia)
+        if check is not None:
+            event.data.update(check.as_row())
+        self.events.append(event)
 
     def close_segment(self) -> None:
         """Fold one solver segment's evaluation counts into the run's."""

@@ -44,6 +44,7 @@ class Scene:
     lock_fraction: float
     runaway_V: float
     stop_at_critical: bool  # non-constant programs: end the run once its critical voltage is settled
+    verify_snaps: bool  # every snap-through checked against the equilibrium curve through its fold
     curve_limit: str  # short | long
     curve_p_max: float
     curve_V_max: float
@@ -91,6 +92,7 @@ def scene_from(config) -> Scene:
         breakdown_field=None if ev["breakdown_field"] is None else float(ev["breakdown_field"]),
         gent_lock=ev["gent_lock"], lock_fraction=float(ev["gent_lock_fraction"]),
         runaway_V=float(ev["runaway_V"]), stop_at_critical=ev["critical"] == "stop",
+        verify_snaps=bool(ev["verify_snaps"]),
         curve_limit=cur["limit"], curve_p_max=float(cur["p_max"]), curve_V_max=float(cur["V_max"]),
         curve_points=int(cur["points"]),
     )

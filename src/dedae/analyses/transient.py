@@ -17,7 +17,7 @@ from dedae.analyses.critical import critical_from_history, settled_critical
 from dedae.analyses.inflation import Inflated, InflationFailed, inflate_scene, inflation_failed, no_landing, \
     note_inflation
 from dedae.analyses.observer import SILENT, Observer
-from dedae.analyses.quasistatic import run_quasistatic
+from dedae.analyses.quasistatic import path_snap_check, run_quasistatic
 from dedae.analyses.recorder import Recorder, gas_info, zero_dashpots
 from dedae.analyses.result import Event, Result
 from dedae.discrete.membrane import Membrane
@@ -27,6 +27,7 @@ from dedae.static.descent import descend, land
 from dedae.static.errors import NoConvergence
 from dedae.static.newton import newton, polish
 from dedae.static.problem import EquilibriumProblem
+from dedae.static.snapcheck import landing_tolerance, verify_snap
 from dedae.static.stability import equilibrium_state
 from dedae.transient import events as ev
 from dedae.transient.dae import BalloonDAE
@@ -138,7 +139,7 @@ class TransientRun:
             s.q = path.q
             for snap in path.snaps:
                 rec.record_snap(0.0, snap.phi, snap.before, snap.after, s.z1, s.z2, snap.state_before,
-                                snap.state_after)
+                                snap.state_after, path_snap_check(scene, path.problem, snap))
             s.p = float(self.gas.pressure(self.mem.volume(s.q)))
         if scene.snap == "stop" and rec.events:
             self.store(0.0, phi0)
@@ -347,7 +348,10 @@ class TransientRun:
             self.set_state(tj, dae.pack(q_after, zj1, zj2, float(self.gas.pressure(self.mem.volume(q_after)))))
             return None
         st_b, st_a = equilibrium_state(frozen, qf), equilibrium_state(frozen, q_after)
-        rec.record_snap(t_f, self.voltage(t_f), qf, q_after, zj1, zj2, st_b, st_a)
+        check = None if not scene.verify_snaps else verify_snap(
+            EquilibriumProblem(self.mem, self.gas, self.voltage(t_f), zf1, zf2), qf, frozen, q_after,
+            leg.tangent_y[: self.mem.n], V_tol=landing_tolerance(scene.rtol), V_max=scene.runaway_V)
+        rec.record_snap(t_f, self.voltage(t_f), qf, q_after, zj1, zj2, st_b, st_a, check)
         s.past_fold = 0.0
         s.fold_fraction = FOLD_FRACTION
         if scene.snap == "stop":

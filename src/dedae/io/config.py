@@ -59,6 +59,7 @@ DEFAULTS: dict[str, Any] = {
         "gent_lock_fraction": 0.98,
         "runaway_V": 1000.0,
         "critical": "record",  # ramps: "stop" ends the run once its critical voltage is known
+        "verify_snaps": False,
     },
     "output": {"archive": None, "flush_seconds": 5.0},
 }
@@ -385,6 +386,16 @@ def choice(*options):
     return check
 
 
+def flag(key, v, data=None):
+    """A yes/no key: YAML's true or false, nothing else (not 0/1, not the string 'true')."""
+    if not isinstance(v, bool):
+        raise ConfigError(key, f"{_show(v)} is not true or false", flag.allowed)
+    return v
+
+
+flag.allowed = "true | false"
+
+
 def _name(key, v, data=None):
     allowed = "a non-empty name without '/' (used for the archive file name)"
     if isinstance(v, (int, float)) and not isinstance(v, bool):
@@ -581,6 +592,12 @@ SCHEMA: dict[str, Key] = {
     "events.critical": Key(choice("record", "stop"), "-",
                            "ramps: stop ends the run once its critical voltage is settled (a snap, or a growth "
                            "episode past its peak)"),
+    "events.verify_snaps": Key(flag, "-",
+                               "verify every snap-through: trace the equilibrium curve at the fold's frozen "
+                               "dashpots through the fold and check that the landing is the next stable state on "
+                               "it (or, where the curve has none, that the descent to it never raises the "
+                               "potential); the verdict is in the event's data (verified, verify_*). Costs a "
+                               "continuation per snap"),
     "output.archive": Key(_archive, "-", "the HDF5 archive's path (null: outputs/<name>.h5); an existing dedae "
                                          "archive there is replaced, any other file is refused"),
     "output.flush_seconds": Key(_pos(), "s (wall clock)", "a long run writes its archive at most this often, "

@@ -162,7 +162,7 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
                    ds_max: float = 0.25, p_max: float = 3.0, V_max: float = 150.0, V_min: float = 0.0,
                    lock_max: float = 0.97, max_points: int = 20000, zeta1=None, zeta2=None,
                    stop_on_slack: bool = True, p_min: float = 0.0, turn_max: float = 0.1,
-                   p_defect: float = 1e-5) -> CurvePoints:
+                   p_defect: float = 1e-5, until=None) -> CurvePoints:
     """Pseudo-arclength continuation of grad F(q) - p grad V(q) = 0 in (q, p) at fixed phi (Keller), with its
     pressure folds located exactly.
 
@@ -173,7 +173,8 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
     pair's pressure excursion, and is then resolved by smaller steps; README, Folds and all equilibria). A fold is where t_p
     changes sign between two accepted points; it is located by Brent's method on the arclength of that step.
     Stops at V_max, p_max, V_min, p_min (the last point then lies exactly at p_min), the lock fraction, a slack
-    state (sigma1 <= 0) or after max_points."""
+    state (sigma1 <= 0), after max_points, or when ``until(points)`` (called after every accepted point) is
+    true (stop reason "until")."""
     arc = PressureArc(membrane, phi, p0, zeta1, zeta2)
     n = arc.n
     out = CurvePoints()
@@ -238,6 +239,9 @@ def trace_pressure(membrane: Membrane, q0, p0: float, phi: float, direction: int
         s_total += ds
         q, p, t, st = q_new, p_new, t_new, st_new
         append(q, p, t, st, s_total)
+        if until is not None and until(out):
+            out.stop_reason = "until"
+            return out
         it = sol.iterations
         ds = min(ds_max, ds * (1.6 if it < 3 else (1.0 if it < 6 else 0.6)))
         if st["V"] > V_max:

@@ -29,17 +29,22 @@ class Descent:
     iterations: int
 
 
-def descend(problem: EquilibriumProblem, q0, push=None, tol=1e-10, max_iter=2000, V_max=np.inf) -> Descent:
+def descend(problem: EquilibriumProblem, q0, push=None, tol=1e-10, max_iter=2000, V_max=np.inf,
+            record: list | None = None) -> Descent:
     """Minimise G from q0 (a modified Newton / Levenberg-Marquardt descent, G never increases).
 
     ``push`` (a direction) is tried first, with backtracking, to leave a marginal state along its soft
     mode. Returns the minimum and the iterations it took. Raises NoConvergence if no minimum is found below the
-    Gent lock, Runaway if the volume passes V_max."""
+    Gent lock, Runaway if the volume passes V_max. ``record`` (a list) receives (G, V) of every iterate, the
+    start first: the potential along the descent path (docs/numerics.md, how a snap is verified)."""
     mem = problem.membrane
     q = np.array(q0, dtype=float)
     G = problem.potential(q)
     if not np.isfinite(G):
         raise InadmissibleState("descent started from an inadmissible state")
+    keep = (lambda q_, G_: record.append((float(G_), float(mem.volume(q_))))) if record is not None else \
+        (lambda q_, G_: None)
+    keep(q, G)
     if push is not None:
         t = 1.0
         while t > 1e-6:
@@ -47,6 +52,7 @@ def descend(problem: EquilibriumProblem, q0, push=None, tol=1e-10, max_iter=2000
             Gt = problem.potential(trial)
             if Gt < G:
                 q, G = trial, Gt
+                keep(q, G)
                 break
             t *= 0.5
     tau = 0.0
@@ -74,10 +80,13 @@ def descend(problem: EquilibriumProblem, q0, push=None, tol=1e-10, max_iter=2000
                 Tn = problem.terms(qn)
                 Gn = problem.potential_of(Tn.cells)
                 if Gn <= G + 1e-12 * max(1.0, abs(G)) and indicator_exact(mem, Tn) > 0:
+                    keep(qn, Gn)
                     return Descent(qn, it)
             except (NoConvergence, InadmissibleState):
                 pass
         outcome, q, G, tau = _damped_step(problem, q, G, T, tau, res)
+        if outcome == ACCEPTED:
+            keep(q, G)
         if outcome == FLOOR:
             return Descent(q, it)
         if outcome == REFUSED:
@@ -128,26 +137,28 @@ def _damped_step(problem: EquilibriumProblem, q, G: float, T, tau: float, res: f
 
 
 
-def land(problem: EquilibriumProblem, q_fold, V_max: float = 1e3, max_iter: int = 10000,
-         direction=None) -> np.ndarray:
-    """Descent of G from a state at/just past a fold, leaving along the soft mode downhill.
+def landing_direction(problem: EquilibriumProblem, q_fold) -> np.ndarray:
+    """The soft mode at a state at/just past a fold, oriented downhill.
 
     Past a saddle-node the gradient along the soft mode has one sign on the whole vanished branch, so
     descent leaves along -sign(g . mode): towards larger volume under a rising voltage or relaxation, towards
-    smaller volume when the voltage falls (snap-back). Without a clear gradient: towards larger volume.
-    ``direction`` (the null vector at a located fold, oriented along the path past it) replaces that choice."""
-    if direction is not None:
-        mode = np.asarray(direction, dtype=float)
-    else:
-        T = problem.terms(q_fold)
-        g, u = T.gradient, T.volume_gradient
-        mode = soft_mode(problem.membrane, T)
-        # downhill along -g; on a balanced state (no clear gradient) towards larger volume (+u)
-        uphill = (mode @ g > 0) if not problem.balanced(g, T.cells, 1e-9) else (mode @ u < 0)
-        if uphill:
-            mode = -mode
+    smaller volume when the voltage falls (snap-back). Without a clear gradient: towards larger volume."""
+    T = problem.terms(q_fold)
+    g, u = T.gradient, T.volume_gradient
+    mode = soft_mode(problem.membrane, T)
+    # downhill along -g; on a balanced state (no clear gradient) towards larger volume (+u)
+    uphill = (mode @ g > 0) if not problem.balanced(g, T.cells, 1e-9) else (mode @ u < 0)
+    return -mode if uphill else mode
+
+
+def land(problem: EquilibriumProblem, q_fold, V_max: float = 1e3, max_iter: int = 10000,
+         direction=None, record: list | None = None) -> np.ndarray:
+    """Descent of G from a state at/just past a fold, leaving along the soft mode downhill
+    (:func:`landing_direction`); ``direction`` (the null vector at a located fold, oriented along the path past
+    it) replaces that choice. ``record``: as for :func:`descend`."""
+    mode = landing_direction(problem, q_fold) if direction is None else np.asarray(direction, dtype=float)
     scale = 0.02 * max(1.0, np.sqrt(np.mean(q_fold ** 2))) / max(1e-300, np.sqrt(np.mean(mode ** 2)))
-    return descend(problem, q_fold, push=scale * mode, V_max=V_max, max_iter=max_iter).q
+    return descend(problem, q_fold, push=scale * mode, V_max=V_max, max_iter=max_iter, record=record).q
 
 
 @dataclass(frozen=True)

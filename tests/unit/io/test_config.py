@@ -32,7 +32,7 @@ def test_interface_keys_have_documented_defaults(tmp_path):
         "numerics.accuracy": None, "numerics.max_steps": 200000, "air.adiabatic_exponent": 1.0,
         "voltage.phi_end": None, "curve.p_max": 2.5, "curve.V_max": 150, "curve.points": 400,
         "events.gent_lock": "stop", "events.gent_lock_fraction": 0.98, "events.runaway_V": 1000,
-        "output.flush_seconds": 5,
+        "output.flush_seconds": 5, "events.verify_snaps": False,
     }
     for key, value in expected.items():
         assert cfg.get(key) == value, key
@@ -58,6 +58,7 @@ def test_overrides_parse_yaml_values():
                                       "events.breakdown_field=null", "voltage.program=ramp"])
     assert cfg.get("voltage.phi") == 0.11 and cfg.get("air.chamber_volume") == 275.0
     assert cfg.get("numerics.cells") == 40 and isinstance(cfg.get("numerics.cells"), int)
+    assert load_config({}, ["events.verify_snaps=true"]).get("events.verify_snaps") is True
     assert cfg.get("material.branches") == [{"share": 0.5, "jlim": 100.0, "tau": 2.0}]
     assert cfg.get("voltage.program") == "ramp"
     assert cfg.name == "x" and cfg.get("output.archive") == "outputs/x.h5"
@@ -143,6 +144,8 @@ BAD = [
     ({"material": 5}, "material", "not a section"),
     ({"events": {"gent_lock_fraction": 1}}, "events.gent_lock_fraction", "out of range"),
     ({"events": {"snap_through": "record"}}, "events.snap_through", "not an option"),
+    ({"events": {"verify_snaps": "yes"}}, "events.verify_snaps", "not true or false"),
+    ({"events": {"verify_snaps": 1}}, "events.verify_snaps", "not true or false"),
     ({"numerics": {"accuracy": 0.5}}, "numerics.accuracy", "out of range"),
     ({"output": {"flush_seconds": 0}}, "output.flush_seconds", "out of range"),
     ({"name": "a/b"}, "name", "usable name"),

@@ -43,7 +43,9 @@ def test_every_key_has_unit_meaning_and_allowed_values_and_its_default_in_the_re
             node = node[part]
         if node is not None:  # the default shown is the schema's
             shown = cells[1].strip("`")
-            assert shown == (f"{node:g}" if isinstance(node, float) else str(node)), key
+            expected = str(node).lower() if isinstance(node, bool) else (f"{node:g}" if isinstance(node, float)
+                                                                          else str(node))  # YAML's true/false
+            assert shown == expected, key
 
 
 def test_the_allowed_values_shown_are_what_the_checks_enforce():
