@@ -85,3 +85,49 @@ def test_snaps_are_not_verified_by_default():
     res = _run("fig12_quasistatic_vc525", verify=False, cells=20)
     (snap,) = _path_snaps(res)
     assert not any(k.startswith("verif") for k in snap.data)
+
+
+
+def _perturbed(mem, q, factor):
+    """q with every height scaled by ``factor``: a state at another volume, no equilibrium."""
+    x, z = mem.grid.split(q)
+    return mem.grid.join(x, factor * z)
+
+
+def test_a_wrong_landing_is_recorded_as_not_verified(monkeypatch):
+    """The check fails inside a run and the event says so: a quasi-static path's check handed the landing moved
+    to a 1% higher balloon (another volume) finds the real landing on the curve instead."""
+    import dataclasses
+
+    import dedae.analyses.quasistatic as quasistatic
+
+    check = quasistatic.verify_voltage_snap
+
+    def moved(problem, snap, **kw):
+        return check(problem, dataclasses.replace(snap, after=_perturbed(problem.membrane, snap.after, 1.01)), **kw)
+
+    monkeypatch.setattr(quasistatic, "verify_voltage_snap", moved)
+    (snap,) = _path_snaps(_run("fig12_quasistatic_vc525", cells=20))
+    d = snap.data
+    assert d["verified"] is False and d["verify_method"] == "curve"
+    assert d["verify_curve_V"] == pytest.approx(d["V_after"], rel=1e-4)  # the run's own (real) landing
+    assert d["verify_landing_dV"] > 5e-3 * d["V_after"]
+
+
+@pytest.mark.slow
+def test_a_landing_on_the_branch_it_left_is_recorded_as_not_verified(monkeypatch):
+    """fig. 7b's transient check handed the fold state itself as the landing (the state of the branch the run was
+    on, no jump): not the next stable state past the fold, and no fall of G."""
+    import dedae.analyses.transient as transient
+
+    check = transient.verify_snap
+
+    def stays(fold, q_fold, landed, q_landing, direction=None, **kw):
+        return check(fold, q_fold, landed, q_fold, direction, **kw)
+
+    monkeypatch.setattr(transient, "verify_snap", stays)
+    (snap,) = _path_snaps(_run("fig07_relax_fixed_vc5000"))
+    d = snap.data
+    assert d["verified"] is False and d["verify_method"] == "curve"
+    assert d["verify_curve_V"] == pytest.approx(d["V_after"], rel=1e-4)
+    assert abs(d["verify_potential_drop"]) < 1e-12 * abs(d["G_before"])
