@@ -23,9 +23,10 @@ The check (docs/numerics.md, how a snap is verified): trace the curve from the f
 (the soft mode, downhill) until lambda returns to 0 with Morse index 0, the first stable state past the fold;
 continue that state to the landing's own dashpots and voltage (a transient lands a hair, rtol t, past the fold)
 by Newton; the landing is verified when it is that state to ``V_tol`` in V and lowers G. Where the traced curve
-ends (volume or lock limit, a slack state) without such a state, the descent from the fold is repeated with the
-potential of every iterate recorded: the landing is verified when that descent ends at it, on a stable state,
-and G never rises along it (to 1e-12 of G, the descent's own acceptance of a step at roundoff).
+ends without such a state (a limit of V or p, p below 0, the Gent lock, a slack state), the descent from the
+fold is repeated with the potential of every iterate recorded: the landing is verified when that descent ends
+at it, on a stable state, and G never rises along it (to 1e-12 of G, the descent's own acceptance of a step at
+roundoff).
 """
 
 from __future__ import annotations
