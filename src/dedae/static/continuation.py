@@ -92,12 +92,14 @@ class PressureArc:
         t = spla.spsolve(self.prob.bordered(T, last_row=self.wq * t_prev[:n], corner=t_prev[n]), rhs)
         return t / self.norm(t[:n], t[n])
 
-    def point(self, q, p, t, ds, tol=1e-8):
-        """The curve point at pseudo-arclength ds from (q, p) along t: tangent predictor, Newton corrector."""
+    def point(self, q, p, t, ds, tol=1e-8, max_iter=12, final_factor=None):
+        """The curve point at pseudo-arclength ds from (q, p) along t: tangent predictor, Newton corrector
+        (``max_iter`` 12: a step that needs more is halved by the step control; ``final_factor``: see
+        :func:`bordered_newton`)."""
         n = self.n
         return bordered_newton(self.prob, q + ds * t[:n], arclength_constraint(q, p, t, ds, self.wq),
-                               p + ds * t[n], tol=tol, max_iter=12, step_tol=1e-11, step_norm=self.norm,
-                               check_first=False, halve=False, final_factor=None)
+                               p + ds * t[n], tol=tol, max_iter=max_iter, step_tol=1e-11, step_norm=self.norm,
+                               check_first=False, halve=False, final_factor=final_factor)
 
     def state(self, q, p):
         self.prob.gas = Pressure(p)
@@ -109,7 +111,10 @@ STEP_FAILURES = (NoConvergence, InadmissibleState, RuntimeError, ValueError, np.
 
 def _locate_on_step(arc: PressureArc, q, p, t, ds, g, g0, g1, xtol):
     """The root s* in (0, ds) of g(point(s)) (g0, g1 its values at the ends, of opposite signs) by Brent on
-    the arclength; returns (s*, q, p) of the point there."""
+    the arclength; returns (s*, q, p) of the point there. Inside an accepted step the corrector may take up to
+    40 iterations and then accepts a balance to 100 times its tolerance 1e-10 (the step's own tolerance is
+    1e-8): on pole cells below 1e-3 of X the force balance's roundoff is 1.2e-9-2e-9 of the stress level at
+    converged states (Newton steps of 1e-16; measured at 400 cells, numerics.grading 3)."""
     cache = {}
 
     def f(s):
@@ -117,12 +122,13 @@ def _locate_on_step(arc: PressureArc, q, p, t, ds, g, g0, g1, xtol):
             return g0
         if s >= ds:
             return g1
-        sol = arc.point(q, p, t, s, tol=1e-10)
+        sol = arc.point(q, p, t, s, tol=1e-10, max_iter=40, final_factor=100.0)
         cache[s] = sol
         return g(sol, s)
 
     s_star = brentq(f, 0.0, ds, xtol=xtol, rtol=4 * np.finfo(float).eps, maxiter=100)
-    sol = cache.get(s_star) or arc.point(q, p, t, s_star, tol=1e-10)
+    sol = cache.get(s_star) or arc.point(q, p, t, s_star, tol=1e-10, max_iter=40,
+                                                  final_factor=100.0)
     return s_star, sol.q, sol.p
 
 
