@@ -514,7 +514,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--jlim", type=_float, default=None, help="Gent limit (default: material.jlim)")
     e.add_argument("--limit", choices=("short", "long"), default="short",
                    help="short: xi = 1 (instant response); long: xi = l (relaxed)")
-    e.add_argument("--cells", type=_int, default=None, help="cells in X (default: numerics.cells)")
+    e.add_argument("--cells", type=_int, default=None,
+                   help="cells in X, graded with the p-V curves' g = 3 (default: numerics.cells)")
     e.add_argument("--json", action="store_true", help="a JSON list sorted by V instead of the table")
     e.set_defaults(func=cmd_equilibria)
 

@@ -87,7 +87,8 @@ def _crossings(rows, p):
 
 def test_seven_equilibria_window(level, monkeypatch):
     """phi = 0.17, k = 1: seven equilibria for 1.468 < p < 1.478 (folds a few 1e-3 apart in p), fewer outside
-    (N = 60 is the coarsest graded grid with all seven: N = 40 and 50 resolve five)."""
+    (N = 60 is the coarsest graded grid with all seven: N = 40 and 50 resolve five; on the curves' grid, g = 3, which
+    dedae equilibria uses, the window at N = 100 is 1.46795 < p < 1.47831, nine states up to 1.47880)."""
     cells = pick(level, 60, 100)
     traced = []
     real = static_equilibria.equilibrium_curve

@@ -2,19 +2,30 @@
 p = 1.47) and the change of the fig. 4 p-V curves above phi = 0.1439 (hyperelastic, k = 1, Jlim = 270).
 
 What the paper states is asserted as stated; what our model gives beyond that is reported in the issue.
-Measured (graded grid): seven equilibria at N = 60, 100, 200 but nine at N = 80 (the D-E part of the curve,
-with its sharply localised bulge, is mesh sensitive); the seven-state window at N = 100 is
-1.46812 < p < 1.48007 (paper: 1.468 < p < 1.478)."""
+Measured on the curves' grid (graded, g = 3; docs/numerics.md): the seven-state window at N = 100 is
+1.46795 < p < 1.478307, then nine states up to the fold at 1.478798 (converged: 1.467606, 1.478223, 1.478961;
+paper: 1.468 < p < 1.478). On the g = 1.5 grid the D-E part of the curve, with its bulge localised within
+X < 0.01, was mesh sensitive (nine equilibria at N = 80, the fold pair missing at N = 100)."""
 
 import numpy as np
 import pytest
 
 from dedae.analyses.equilibria import equilibria
-from dedae.discrete.grid import Grid
+from dedae.discrete.grid import STATIC_GRADING, Grid
 from dedae.model.material import Material
 from dedae.static.equilibria import equilibria_at, equilibrium_curve
 
 PHI5, P5 = 0.17, 1.47
+#: fig. 5's seven volumes, converged: Richardson (order 2) from 400 and 800 cells of the g = 3 grid (observed
+#: orders 2.00-2.03 from 200/400/800; the extrapolations from 200/400 and 400/800 agree to 7.6e-7 relative)
+FIG5_V = (1.469696, 2.191758, 3.896786, 3.930997, 4.025825, 4.169468, 288.368611)
+
+
+def curves_grid(cells: int) -> Grid:
+    """The grid of analysis: curve and dedae equilibria (numerics.grading null there: g = 3)."""
+    return Grid.graded(cells, STATIC_GRADING)
+
+
 # paper fig. 5: A, C, F, G convex; B, D, E not (labels in order of volume)
 CONVEX_PATTERN = [True, False, True, False, False, True, True]
 
@@ -38,7 +49,7 @@ def _check_fig5(rows):
 
 @pytest.fixture(scope="module")
 def fig5_n100():
-    return equilibria_at(Material.paper(1.0), Grid.graded(100), PHI5, P5, V_max=np.inf)
+    return equilibria_at(Material.paper(1.0), curves_grid(100), PHI5, P5, V_max=np.inf)
 
 
 def test_fig5_seven_equilibria_four_convex(fig5_n100):
@@ -46,14 +57,22 @@ def test_fig5_seven_equilibria_four_convex(fig5_n100):
 
 
 def test_fig5_with_default_arguments():
-    """`dedae equilibria --phi 0.17 --p 1.47` must list all seven (the command promises all equilibria)."""
+    """`dedae equilibria --phi 0.17 --p 1.47` must list all seven (the command promises all equilibria), their
+    volumes within 1.25e-3 of the converged ones at the default 100 cells (measured: 1.2e-3, state E; 5.7e-3 on
+    the g = 1.5 grid), and nine equilibria at p = 1.4785, inside the fold pair 1.478223 / 1.478961."""
     rows = equilibria(PHI5, P5, k=1.0, cells=100)
     assert len(rows) == 7
+    err = np.abs(np.array([r["V"] for r in rows]) / np.array(FIG5_V) - 1.0)
+    assert np.all(err < 1.25e-3), err
+    assert len(equilibria(PHI5, 1.4785, k=1.0, cells=100)) == 9
 
 
 @pytest.mark.slow
 def test_fig5_seven_equilibria_on_a_finer_grid():
-    _check_fig5(equilibria_at(Material.paper(1.0), Grid.graded(200), PHI5, P5, V_max=np.inf))
+    rows = equilibria_at(Material.paper(1.0), curves_grid(200), PHI5, P5, V_max=np.inf)
+    _check_fig5(rows)
+    err = np.abs(np.array([r["V"] for r in rows]) / np.array(FIG5_V) - 1.0)
+    assert np.all(err < 3e-4), err  # second order: a quarter of the 100-cell error (measured 2.9e-4)
 
 
 def _count_crossings(rows, p):
@@ -65,7 +84,7 @@ def _count_crossings(rows, p):
 
 @pytest.fixture(scope="module")
 def curve017():
-    pts = equilibrium_curve(Material.paper(1.0), Grid.graded(100), PHI5, p_max=2.5, V_max=np.inf,
+    pts = equilibrium_curve(Material.paper(1.0), curves_grid(100), PHI5, p_max=2.5, V_max=np.inf,
                             max_points=3000).points
     return pts
 
@@ -83,9 +102,9 @@ def test_fig5_window_of_seven(curve017):
 def test_fig5_window_by_newton():
     """The same window through the public call (each crossing refined by Newton)."""
     for p in (1.469, 1.477):
-        assert len(equilibria_at(Material.paper(1.0), Grid.graded(100), PHI5, p, V_max=np.inf)) == 7
+        assert len(equilibria_at(Material.paper(1.0), curves_grid(100), PHI5, p, V_max=np.inf)) == 7
     for p in (1.465, 1.485):
-        assert len(equilibria_at(Material.paper(1.0), Grid.graded(100), PHI5, p, V_max=np.inf)) == 5
+        assert len(equilibria_at(Material.paper(1.0), curves_grid(100), PHI5, p, V_max=np.inf)) == 5
 
 
 def _maxima(pts):
@@ -110,7 +129,7 @@ def _solved_maxima(pts):
 def test_fig4_pressure_maxima_below_and_above_phi_01439(phi, maxima):
     """One pressure maximum at phi = 0.12; two at phi = 0.145 (the second appears at phi = 0.1439; the
     paper: about 0.145): the solved-for folds, the sampled points and the Morse index agree."""
-    pts = equilibrium_curve(Material.paper(1.0), Grid.graded(100), phi, p_max=2.5, V_max=np.inf).points
+    pts = equilibrium_curve(Material.paper(1.0), curves_grid(100), phi, p_max=2.5, V_max=np.inf).points
     assert _solved_maxima(pts) == maxima and len(pts.folds) == 2 * maxima
     assert _maxima(pts) == maxima
     assert _fold_count(pts) == 2 * maxima
@@ -124,5 +143,5 @@ def test_fig4_more_than_one_pressure_maximum_at_phi_017(curve017):
 
 @pytest.mark.slow
 def test_fig4_more_than_one_pressure_maximum_at_phi_016():
-    pts = equilibrium_curve(Material.paper(1.0), Grid.graded(100), 0.16, p_max=2.5, V_max=np.inf).points
+    pts = equilibrium_curve(Material.paper(1.0), curves_grid(100), 0.16, p_max=2.5, V_max=np.inf).points
     assert _maxima(pts) >= 2 and _fold_count(pts) >= 4

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from dedae.discrete.grid import Grid
+from dedae.discrete.grid import STATIC_GRADING, Grid
 from dedae.model.material import Material
 from dedae.static.equilibria import search_equilibria
 
@@ -22,12 +22,13 @@ class EquilibriaAnswer:
 
 
 def search(phi: float, p: float, k: float = 1.0, jlim: float = 270.0, limit: str = "short",
-           cells: int = 100) -> EquilibriaAnswer:
+           cells: int = 100, grading: float = STATIC_GRADING) -> EquilibriaAnswer:
     """Every equilibrium at pressure p and voltage phi (pressure control), sorted by V: V, p, phi,
-    pole_stretch, convex, morse_index, stable; and the search's note on what it could not decide."""
+    pole_stretch, convex, morse_index, stable; and the search's note on what it could not decide. The grid is
+    graded with the p-V curves' pole refinement (docs/numerics.md, Grid)."""
     mat = Material.paper(k, jlim)
     mat = mat.short_time() if limit == "short" else mat.long_time()
-    found = search_equilibria(mat, Grid.graded(int(cells)), float(phi), float(p))
+    found = search_equilibria(mat, Grid.graded(int(cells), float(grading)), float(phi), float(p))
     rows = [{key: (bool(r[key]) if key in ("convex", "stable") else (int(r[key]) if key == "morse_index"
                                                                      else float(r[key])))
              for key in KEYS} for r in found.states]
@@ -35,6 +36,6 @@ def search(phi: float, p: float, k: float = 1.0, jlim: float = 270.0, limit: str
 
 
 def equilibria(phi: float, p: float, k: float = 1.0, jlim: float = 270.0, limit: str = "short",
-               cells: int = 100) -> list[dict]:
+               cells: int = 100, grading: float = STATIC_GRADING) -> list[dict]:
     """The states of :func:`search` (sorted by V), without its note."""
-    return search(phi, p, k, jlim, limit, cells).states
+    return search(phi, p, k, jlim, limit, cells, grading).states

@@ -11,6 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: pole refinement g of the graded grid for runs in time (analysis: transient, quasistatic): on the fig. 9 scene
+#: S1 its error in V(t) is 2.35/N^2 against 3.24/N^2 at g = 3 (docs/numerics.md, Grid)
+GRADING = 1.5
+#: pole refinement g of the graded grid for p-V curves and their equilibria (analysis: curve, dedae equilibria):
+#: the localised pole states of fig. 5 (pole stretch 9 within X < 0.01) converge with a 4.7 times smaller
+#: constant than at g = 1.5, and the phi = 0.17 fold list is the same at 100, 200 and 400 cells
+#: (docs/numerics.md, Grid)
+STATIC_GRADING = 3.0
+
 
 @dataclass(frozen=True)
 class Grid:
@@ -21,7 +30,7 @@ class Grid:
         return cls(np.linspace(0.0, 1.0, cells + 1))
 
     @classmethod
-    def graded(cls, cells: int, grading: float = 1.5) -> "Grid":
+    def graded(cls, cells: int, grading: float = GRADING) -> "Grid":
         """Cells grow geometrically-smoothly from pole to clamp, edge/pole size ratio exp(grading):
         X(s) = (exp(g s) - 1) / (exp(g) - 1). A smooth map keeps the scheme second order."""
         s = np.linspace(0.0, 1.0, cells + 1)

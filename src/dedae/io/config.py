@@ -21,6 +21,7 @@ from typing import Any, Callable, Iterable, Mapping
 
 import yaml
 
+from dedae.discrete.grid import GRADING, STATIC_GRADING
 from dedae.io.scenes import resolve_file
 
 __all__ = ["DEFAULTS", "SCHEMA", "Key", "Config", "ConfigError", "load_config", "parse_yaml", "dump_yaml"]
@@ -46,7 +47,7 @@ DEFAULTS: dict[str, Any] = {
         "rtol": 1e-6,
         "atol": 1e-8,
         "grid": "graded",
-        "grading": 1.5,
+        "grading": None,  # null: by analysis (_resolve_grading)
         "linear_solver": "sparse",
         "accuracy": None,
         "max_steps": 200000,
@@ -203,6 +204,7 @@ def load_config(path_or_mapping, overrides: Iterable = ()) -> Config:
 
     data = _resolve(raw, stem)
     _resolve_accuracy(data, explicit)
+    _resolve_grading(data)
     return Config(data=data, yaml=dump_yaml(data), name=data["name"], source=source, overrides=overrides,
                   explicit=frozenset(explicit))
 
@@ -224,6 +226,14 @@ def _resolve_accuracy(data: dict, explicit: set) -> None:
     for key in ("cells", "rtol", "atol"):
         if not _given_in(explicit, f"numerics.{key}"):
             num[key] = getattr(picked, key) if picked is not None else DEFAULTS["numerics"][key]
+
+
+def _resolve_grading(data: dict) -> None:
+    """numerics.grading null: STATIC_GRADING for p-V curves, GRADING for runs in time (docs/numerics.md, Grid);
+    written into the data, so the resolved config states the grid that ran."""
+    num = data["numerics"]
+    if num["grading"] is None:
+        num["grading"] = STATIC_GRADING if data["analysis"] == "curve" else GRADING
 
 
 def _given(raw, schema=DEFAULTS, prefix="") -> list[str]:
@@ -554,8 +564,10 @@ SCHEMA: dict[str, Key] = {
                          "IDA's relative tolerance"),
     "numerics.atol": Key(_pos(), NONE, "IDA's absolute tolerance (the states are of order 1)"),
     "numerics.grid": Key(choice("graded", "uniform"), "-", "cells in X: graded towards the pole, or uniform"),
-    "numerics.grading": Key(num(0, allowed="a number >= 0 (0: uniform)"), NONE,
-                            "pole refinement g of the graded grid: the edge cell is e^g times the pole cell"),
+    "numerics.grading": Key(num(0, allowed="a number >= 0 (0: uniform)", nullable=True), NONE,
+                            "pole refinement g of the graded grid: the edge cell is e^g times the pole cell "
+                            f"(null: {STATIC_GRADING:g} for analysis: curve, whose localised pole states need it, "
+                            f"{GRADING:g} for runs in time; resolved when the config is loaded)"),
     "numerics.linear_solver": Key(choice("sparse", "dense", "band"), "-",
                                   "IDA's linear solver: sparse (SuperLU_MT, O(N) memory), dense or band"),
     "numerics.accuracy": Key(num(0, 0.1, lo_open=True, hi_open=True, allowed="a number in (0, 0.1)",

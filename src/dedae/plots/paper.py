@@ -239,9 +239,9 @@ def fig05(runs, out, notes, cache_dir):
         if cfg is not None:
             mat, grid = material_from(cfg.data).short_time(), grid_from(cfg.data)
         else:
-            from dedae.discrete.grid import Grid
+            from dedae.discrete.grid import STATIC_GRADING, Grid
             from dedae.model.material import Material
-            mat, grid = Material.paper(1.0, 270.0), Grid.graded(cells)
+            mat, grid = Material.paper(1.0, 270.0), Grid.graded(cells, STATIC_GRADING)
         rows = equilibria_at(mat, grid, FIG5_PHI, FIG5_P)
         rows = [{k: (bool(v) if isinstance(v, (bool, np.bool_)) else v) for k, v in r.items()} for r in rows]
         cache.write_text(json.dumps({"key": key, "rows": rows}, default=float))

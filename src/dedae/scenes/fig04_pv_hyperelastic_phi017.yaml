@@ -6,6 +6,6 @@ material: {k: 1, jlim: 270}
 air: {control: fixed, p0: 1.9, chamber_volume: 525}
 voltage: {program: constant, phi: 0.17}
 curve: {limit: short, p_max: 2.5, V_max: 150, points: 400}
-# N = 100: the localised-bulge states near p = 1.47 need it (N = 60, 100, 200 give fig. 5's seven
-# equilibria; N = 80 gives nine, an extra fold pair of the under-resolved bulge).
+# N = 100 on the curves' grid (numerics.grading null: g = 3): fig. 5's seven equilibria within 1.2e-3 in V,
+# the fold pair near p = 1.4782 / 1.4789 resolved; the fold list (8 folds) is the same at 100, 200 and 400 cells.
 numerics: {cells: 100}

@@ -7,7 +7,7 @@ agreeing to 1e-7), and for their independence of the step control and of the gri
 import numpy as np
 import pytest
 
-from dedae.discrete.grid import Grid
+from dedae.discrete.grid import STATIC_GRADING, Grid
 from dedae.discrete.membrane import Membrane
 from dedae.model.loading import Pressure
 from dedae.model.material import Material
@@ -132,9 +132,10 @@ SCENES = [("fig04", 1.0, "short", phi) for phi in (0.0, 0.10, 0.12, 0.145, 0.17)
 
 
 def fold_list(cells, k, limit, phi):
+    """The folds of the scene's p-V curve on the curves' grid (numerics.grading of analysis: curve)."""
     mat = Material.paper(k)
     mat = mat.short_time() if limit == "short" else mat.long_time()
-    pts = equilibrium_curve(mat, Grid.graded(cells), phi, p_max=2.5, V_max=150.0,
+    pts = equilibrium_curve(mat, Grid.graded(cells, STATIC_GRADING), phi, p_max=2.5, V_max=150.0,
                             p_start=0.3 if limit == "long" else 1.0).points
     return pts
 
@@ -151,21 +152,21 @@ def test_fold_list_same_at_N_and_2N_coarse(fig, k, limit, phi):
     _same_folds(fold_list(40, k, limit, phi), fold_list(80, k, limit, phi), 2e-3)
 
 
-_PHI017_NOT_CONVERGED = pytest.mark.xfail(strict=True, reason=(
-    "measured: at phi = 0.17 the graded grid gives 8 folds at 200 cells and 10 at 400 (a second pair "
-    "p = 1.478759 / 1.478759, V ~ 3.884, pole stretch 8.64-8.67, inside the 1.478237 / 1.47882 pair); the "
-    "references' pair ends at 1.47896: the fold list there is not grid-converged at 400 cells"))
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("fig,k,limit,phi", [pytest.param(*s, marks=_PHI017_NOT_CONVERGED) if s[3] == 0.17 else s
-                                             for s in SCENES], ids=[f"{s[0]}_{s[2]}_phi{s[3]}" for s in SCENES])
+@pytest.mark.parametrize("fig,k,limit,phi", SCENES, ids=[f"{s[0]}_{s[2]}_phi{s[3]}" for s in SCENES])
 def test_fold_list_same_at_N_and_2N(fig, k, limit, phi):
     """At phi = 0.17 (and its long-time twin, phi = 0.12 at k = 0.5: p_long(V; phi) = k p(V; phi/sqrt(k)) and
-    0.12/sqrt(0.5) = 0.1697) the curve near V ~ 3.9 carries a fold pair 1e-4 apart in p that the graded grid
-    resolves from about 200 cells on (six folds at 100 cells, eight at 200): there N = 200 and 400."""
+    0.12/sqrt(0.5) = 0.1697) the curve near V ~ 3.89 carries a fold pair 7e-4 apart in p (pole stretch 7.6-8.7,
+    p = 1.47822 / 1.47896 at phi = 0.17): on the curves' grid (g = 3) the list is eight folds at 100, 200 and
+    400 cells (docs/numerics.md; at g = 1.5 it was 6, 8 and 10). There N = 200 and 400."""
     n = 200 if phi in (0.17,) or (limit == "long" and phi == 0.12) else 100
-    _same_folds(fold_list(n, k, limit, phi), fold_list(2 * n, k, limit, phi), 1e-3)
+    a, b = fold_list(n, k, limit, phi), fold_list(2 * n, k, limit, phi)
+    _same_folds(a, b, 1e-3)
+    if phi == 0.17:
+        assert len(a.folds) == 8, [f.as_row() for f in a.folds]
+        lo, hi = a.folds[3], a.folds[4]  # the pair: the window of seven ends at its minimum
+        assert not lo.maximum and hi.maximum
+        assert abs(lo.p - 1.47822) < 1e-4 and abs(hi.p - 1.47896) < 1e-4, (lo.p, hi.p)
 
 
 # ---------------------------------------------------------------- every equilibrium at a pressure
