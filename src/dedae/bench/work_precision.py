@@ -12,7 +12,8 @@ Parts (each writes into the output folder; nothing is asserted about a time):
    ``reference_<scene>.json``;
 2. work-precision: errors in what users read (V(t), pole stretch, snap time / critical voltage, jump size;
    S3: first fold pressure, V at fixed p) over N x rtol and the linear solvers; ``work_precision.csv``,
-   ``work_precision_<scene>.png``;
+   ``work_precision_<scene>.png``; on S3's grid also fig. 5's seven volumes against N, with their observed order
+   and error constant (``fig5_convergence.json``);
 3. scaling: cost per IDA step and per callback against N, IDA statistics, a cProfile split of the wall time;
 4. accuracy: ``numerics.accuracy`` asked against the error delivered, and the error-model constants.
 ``summary.md`` collects the tables.
@@ -42,7 +43,7 @@ from dedae.discrete.membrane import Membrane
 from dedae.io import accuracy as _accuracy
 from dedae.io.config import load_config
 from dedae.model.loading import Pressure
-from dedae.static.equilibria import equilibrium_curve
+from dedae.static.equilibria import equilibrium_curve, search_equilibria
 from dedae.static.extrema import refine
 from dedae.static.newton import bordered_newton, newton, volume_constraint
 from dedae.static.problem import EquilibriumProblem
@@ -90,6 +91,46 @@ def curve_numbers(cells: int) -> dict:
 
 
 P_FIX = 1.2  # S3: V read at this pressure on the first (rising) branch
+FIG5_P = 1.47  # S3: fig. 5's seven coexisting equilibria at this pressure (phi = 0.17)
+
+
+def fig5_convergence(ns, log=print) -> dict:
+    """Fig. 5's seven volumes (S3's material and voltage, p = FIG5_P) on S3's grid (the curves' grid,
+    docs/numerics.md) at N = ns (each twice the last): per state the observed order from the three finest
+    grids, the Richardson value from the two finest, and per N the largest relative error against it and
+    that error times N^2 (the error constant). A grid with fewer than seven states gives NaN errors."""
+    vols = {}
+    for n in ns:
+        sc = scene_from(load_config(CONFIGS["S3"], [("numerics.cells", int(n))]))
+        found = search_equilibria(sc.material.short_time(), sc.grid, sc.voltage.phi, FIG5_P)
+        vols[n] = [st["V"] for st in found.states]
+        log(f"  fig. 5 volumes N={n}: {len(vols[n])} states")
+    fine = [n for n in ns if len(vols[n]) == 7]
+    out = {"cells": list(ns), "grading": float(load_config(CONFIGS["S3"])["numerics.grading"]),
+           "counts": [len(vols[n]) for n in ns], "volumes": [vols[n] for n in ns]}
+    if len(fine) < 3:
+        return {**out, "order": None, "converged": None, "max_error": [np.nan] * len(ns),
+                "constant": [np.nan] * len(ns)}
+    a, b, c = (np.array(vols[n]) for n in fine[-3:])
+    order = np.log2(np.abs(b - a) / np.abs(c - b))
+    conv = richardson(b, c)
+    err = [float(np.max(np.abs(np.array(vols[n]) / conv - 1.0))) if len(vols[n]) == 7 else np.nan for n in ns]
+    return {**out, "order": order.tolist(), "converged": conv.tolist(), "max_error": err,
+            "constant": [e * n * n for e, n in zip(err, ns)]}
+
+
+def fig5_accuracy(asks, converged, log=print) -> list[dict]:
+    """S3 asked ``numerics.accuracy`` (the curves' error model, C_CURVE): fig. 5's seven volumes against the
+    converged ones of :func:`fig5_convergence`."""
+    rows = []
+    for acc in asks:
+        sc = scene_from(load_config(CONFIGS["S3"], [("numerics.accuracy", float(acc))]))
+        found = search_equilibria(sc.material.short_time(), sc.grid, sc.voltage.phi, FIG5_P)
+        V = np.array([st["V"] for st in found.states])
+        err = float(np.max(np.abs(V / np.asarray(converged) - 1.0))) if len(V) == 7 else np.nan
+        rows.append({"asked": acc, "cells": sc.grid.cells, "states": len(V), "err_V": err})
+        log(f"  accuracy S3 (fig. 5 volumes) {acc:g}: N={sc.grid.cells} -> {len(V)} states, err_V {err:.2e}")
+    return rows
 
 
 # ============================================================================ references
@@ -372,12 +413,14 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         ref_ns, ref_rtol = {"S1": (50, 100, 200), "S2": (50, 100, 200), "S3": (50, 100, 200)}, 1e-8
         ladder_, rtols_, s3_ladder = [25, 50, 100], [1e-4, 1e-6], [25, 50]
         solver_ns, solver_rtols, scale_ns_, asks, prof = [25], [1e-4], [100, 200, 400], [], (50, 1e-5)
+        fig5_ns = (60, 120, 240)
     else:
         ref_ns, ref_rtol = {"S1": (200, 400, 800), "S2": (200, 400, 800), "S3": (100, 200, 400)}, 1e-9
         ladder_, rtols_, s3_ladder = [25, 50, 100, 160, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
             [25, 50, 100, 200]
         solver_ns, solver_rtols = [25, 50, 100, 200, 400], [1e-3, 1e-6]
         scale_ns_, asks, prof = [100, 200, 400, 800, 1600], [1e-3, 1e-4, 1e-5], (155, 1e-5)
+        fig5_ns = (100, 200, 400, 800)
     ladder = list(ladder) if ladder else ladder_
     rtols = list(rtols) if rtols else rtols_
     scale_ns = list(scale_ns) if scale_ns else scale_ns_
@@ -385,6 +428,11 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     rows = []
     for s in scenes:
         rows += work_precision(s, refs[s], s3_ladder if s == "S3" else ladder, rtols, log)
+    fig5 = fig5_convergence(fig5_ns, log) if "S3" in scenes else None
+    if fig5 is not None:
+        if asks and fig5["converged"] is not None:
+            fig5["accuracy"] = fig5_accuracy(asks, fig5["converged"], log)
+        (out / "fig5_convergence.json").write_text(json.dumps(fig5, indent=1, default=float).replace("NaN", "null"))
     solver_rows = solver_work_precision(refs["S1"], solver_ns, solver_rtols, log) if "S1" in scenes else []
     scale_rows = scaling(scale_ns, log)
     start = start_costs(log)
@@ -410,7 +458,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         wr.writeheader()
         wr.writerows(rows + solver_rows)
-    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start, slack)
+    text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start, slack, fig5)
     if base_lines:
         text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
     (out / "summary.md").write_text(text)
@@ -423,7 +471,7 @@ def _fmt(x, spec=".2e"):
 
 
 def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start=None,
-             slack=None) -> str:
+             slack=None, fig5=None) -> str:
     L = [f"# dedae bench ({'quick' if quick else 'full'})", ""]
     L += ["## References (Richardson in N, provenance in reference_<scene>.json)", "",
           "| scene | grids | rtol | quantity | value | est. error |", "|---|---|---|---|---|---|"]
@@ -464,6 +512,8 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
                 b = min(best, key=lambda r: r["wall_s"])
                 L.append(f"Fastest run with err_V <= 1e-4: N = {b['cells']}, rtol = {b['rtol']:g}: {b['wall_s']:.2f} s "
                          f"(err_V {b['err_V']:.2e}).")
+    if fig5 is not None:
+        L += _fig5_lines(fig5)
     if solver_rows:
         sparse = {(r["cells"], r["rtol"]): r for r in rows if r["scene"] == "S1" and r["solver"] == "sparse"}
         L += ["", "## Work-precision S1 by linear solver", "",
@@ -519,6 +569,25 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
     L += ["", f"Total bench wall time: {total:.1f} s ({'quick' if quick else 'full'}); the machine's load shows in "
           "every wall time, the ratios within one run are the comparable numbers."]
     return "\n".join(L) + "\n"
+
+
+def _fig5_lines(fig5: dict) -> list[str]:
+    """The summary's table of fig. 5's volumes against N on the curves' grid: order and error constant."""
+    L = ["", f"## Fig. 5's seven volumes on S3's grid (graded, g = {fig5['grading']:g}; phi = 0.17, p = {FIG5_P:g})", ""]
+    if fig5["order"] is None:
+        return L + ["Fewer than seven states on three grids " + str(dict(zip(fig5["cells"], fig5["counts"])))
+                    + ": no observed order."]
+    L += ["Converged (Richardson from the two finest grids): "
+          + ", ".join(f"{v:.7g}" for v in fig5["converged"]) + "; observed order per state from the three finest: "
+          + ", ".join(f"{o:.2f}" for o in fig5["order"]) + ".", "",
+          "| N | states | largest rel. error of the seven V | error x N^2 |", "|---|---|---|---|"]
+    L += [f"| {n} | {c} | {_fmt(e)} | {_fmt(k, '.2f')} |"
+          for n, c, e, k in zip(fig5["cells"], fig5["counts"], fig5["max_error"], fig5["constant"])]
+    L += ["", f"Error model of numerics.accuracy for curves: C_CURVE / N^2, C_CURVE = {_accuracy.C_CURVE}."]
+    if fig5.get("accuracy"):
+        L += ["", "| asked | N | states | largest rel. error of the seven V |", "|---|---|---|---|"]
+        L += [f"| {r['asked']:g} | {r['cells']} | {r['states']} | {_fmt(r['err_V'])} |" for r in fig5["accuracy"]]
+    return L
 
 
 def _plots(out: Path, rows, scenes) -> None:

@@ -222,7 +222,7 @@ def _resolve_accuracy(data: dict, explicit: set) -> None:
 
     num = data["numerics"]
     acc = num["accuracy"]
-    picked = accuracy_settings(float(acc)) if acc is not None else None
+    picked = accuracy_settings(float(acc), data["analysis"]) if acc is not None else None
     for key in ("cells", "rtol", "atol"):
         if not _given_in(explicit, f"numerics.{key}"):
             num[key] = getattr(picked, key) if picked is not None else DEFAULTS["numerics"][key]
@@ -573,7 +573,8 @@ SCHEMA: dict[str, Key] = {
     "numerics.accuracy": Key(num(0, 0.1, lo_open=True, hi_open=True, allowed="a number in (0, 0.1)",
                                  nullable=True), NONE,
                              "a requested relative error in V: picks numerics.cells, rtol and atol where those "
-                             "are not set explicitly (null: the keys' own defaults)"),
+                             "are not set explicitly, from the measured error model of runs in time or, for "
+                             "analysis: curve, of the curves' grid (null: the keys' own defaults)"),
     "numerics.max_steps": Key(num(1, allowed="an integer > 0", integer=True), NONE,
                               "a transient run taking more IDA steps ends 'failed'"),
     "events.snap_through": Key(choice("jump", "stop"), "-",

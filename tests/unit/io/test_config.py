@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import re
 
+import numpy as np
 import pytest
 import yaml
 
@@ -269,3 +270,27 @@ def test_accuracy_is_resolved_into_the_config_so_its_yaml_reruns_the_same_numeri
     assert back.get("numerics.cells") == DEFAULTS["numerics"]["cells"]
     kept = load_config({"numerics": {"accuracy": 1e-4, "rtol": 1e-8}})
     assert kept.get("numerics.rtol") == 1e-8 and kept.get("numerics.cells") == auto.cells
+
+
+def test_grading_null_resolves_by_analysis_and_an_explicit_value_wins():
+    """numerics.grading null: the p-V curves' g = 3, runs in time g = 1.5 (docs/numerics.md, Grid), written
+    into the resolved config and into the scene's grid (edge cell e^g times the pole cell)."""
+    from dedae.analyses.scene import scene_from
+
+    for analysis, g in (("curve", 3.0), ("transient", 1.5), ("quasistatic", 1.5)):
+        cfg = load_config({"analysis": analysis, "voltage": {"program": "constant"}})
+        assert cfg.get("numerics.grading") == g, analysis
+        dX = scene_from(cfg).grid.dX
+        assert dX[-1] / dX[0] == pytest.approx(np.exp(g), rel=0.05), analysis
+    assert load_config({"analysis": "curve", "numerics": {"grading": 1.5}}).get("numerics.grading") == 1.5
+    assert load_config({"analysis": "curve"}, ["numerics.grading=null"]).get("numerics.grading") == 3.0
+
+
+def test_accuracy_of_a_curve_uses_the_curves_error_model():
+    """A curve has no time error and its localised pole states a larger constant: more cells than a run in
+    time for the same request, and still monotone."""
+    from dedae.io.accuracy import accuracy_settings
+
+    for acc in (1e-3, 1e-4, 1e-5):
+        cfg = load_config({"analysis": "curve", "numerics": {"accuracy": acc}})
+        assert cfg.get("numerics.cells") == accuracy_settings(acc, "curve").cells > accuracy_settings(acc).cells
