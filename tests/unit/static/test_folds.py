@@ -158,7 +158,8 @@ def test_fold_list_same_at_N_and_2N(fig, k, limit, phi):
     """At phi = 0.17 (and its long-time twin, phi = 0.12 at k = 0.5: p_long(V; phi) = k p(V; phi/sqrt(k)) and
     0.12/sqrt(0.5) = 0.1697) the curve near V ~ 3.89 carries a fold pair 7e-4 apart in p (pole stretch 7.6-8.7,
     p = 1.47822 / 1.47896 at phi = 0.17): on the curves' grid (g = 3) the list is eight folds at 100, 200 and
-    400 cells (docs/numerics.md; at g = 1.5 it was 6, 8 and 10). There N = 200 and 400."""
+    400 cells (docs/numerics.md; at g = 1.5 it was 6, 8 and 10). There N = 200 and 400. (At 800 and 1600
+    cells a further pair 1e-5-1.5e-5 wide appears inside, near p = 1.47836: ten folds, docs/numerics.md.)"""
     n = 200 if phi in (0.17,) or (limit == "long" and phi == 0.12) else 100
     a, b = fold_list(n, k, limit, phi), fold_list(2 * n, k, limit, phi)
     _same_folds(a, b, 1e-3)
