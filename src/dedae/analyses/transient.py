@@ -167,6 +167,8 @@ class TransientRun:
             return self.end("interrupted")
         segment = Segment(dae, EventFunction(dae, self.settings), self.scene.rtol, self.scene.atol,
                           self.scene.linear_solver, s.t, y0, yp0, self.scene.t_end, self.voltage.breakpoints())
+        if not segment.step_growth:
+            self.rec.info["ida_step_growth"] = "IDA's defaults (the step-growth rule could not be set)"
         try:
             return self.integrate_segment(segment)
         finally:

@@ -16,6 +16,7 @@ import numpy as np
 from dedae.model.material import InadmissibleState
 from dedae.transient.dae import BalloonDAE
 from dedae.transient.events import DIRECTIONS, N_EVENTS, EventSettings, event_values
+from dedae.transient.step_growth import apply_step_growth
 
 
 def hermite(a, b, t):
@@ -102,7 +103,8 @@ def make_ida(dae: BalloonDAE, eventsfn, rtol: float, atol: float, linear_solver:
 
 class Segment:
     """One IDA solve from a consistent state (t0, y0, y0'), advanced by :meth:`advance`; IDA stops at each of the
-    voltage program's breakpoints (where dphi/dt jumps) rather than stepping across."""
+    voltage program's breakpoints (where dphi/dt jumps) rather than stepping across. Its step grows by the
+    rule of :mod:`dedae.transient.step_growth` (``step_growth``: whether that rule is set, else IDA's own)."""
 
     def __init__(self, dae: BalloonDAE, events: EventFunction, rtol: float, atol: float, linear_solver: str,
                  t0: float, y0, yp0, t_end: float, breakpoints=()):
@@ -112,6 +114,7 @@ class Segment:
         self.breakpoints = sorted(b for b in breakpoints if 0 < b < t_end)
         self.solver = make_ida(dae, events, rtol, atol, linear_solver)
         self.solver.init_step(t0, y0, yp0)
+        self.step_growth = apply_step_growth(self.solver)
         self.t = t0
         self.last = (t0, y0, yp0)  # the last point returned: outputs between it and the next are interpolated
 
