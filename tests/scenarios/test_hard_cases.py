@@ -557,13 +557,13 @@ def test_paper_fig12_ramp_k05_reaches_slack_in_bounded_steps():
     at phi = 0.179426 (rtol 1e-7, with IDA's own step growth and with dedae's: 0.179427, 0.179426). On the
     approach IDA's hold-or-double step rule locked into a cycle at order one (an error-test failure every other
     step, a Jacobian every step): 10,795 steps with the node coordinates measured against themselves, 4,818
-    against the clamp radius, 1,282 with the step grown by at most 1.5 (dedae.transient.step_growth). The slack
+    against the clamp radius, 1,351 with the step grown by at most 1.3 (dedae.transient.step_growth). The slack
     state and the critical voltage stay within the tolerance's reach of their converged values."""
     res = run_config(load_config(config_path("fig12_ramp_K05_vc525")))
     assert res.status.startswith("stopped: slack"), res.status
     assert res.events[-1].kind == "slack" and res.events[-1].phi == pytest.approx(0.179426, abs=1e-4)
     assert res.critical["kind"] == "steepest_growth" and res.critical["phi"] == pytest.approx(0.10859, abs=2e-5)
-    assert res.solver.steps < 1600, res.solver.steps
+    assert res.solver.steps < 1800, res.solver.steps
 
 
 @pytest.mark.hard

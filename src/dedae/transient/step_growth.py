@@ -1,7 +1,7 @@
 """IDA's step-size growth (docs/numerics.md, "IDA's step-size growth"), set through the SUNDIALS C API.
 
-After an accepted step IDA (SUNDIALS 7) either holds the step or doubles it: the step is held while the error
-estimate allows a growth factor below 2, and doubles otherwise. On the approach to slack of the fig. 12 ramp
+After an accepted step IDA (SUNDIALS 7) grows its step, when it grows it, by doubling it (measured in
+tests/unit/analyses/test_step_growth.py). On the approach to slack of the fig. 12 ramp
 K = 0.5, Vc = 525 (80 cells, rtol 1e-6) that rule locked into a cycle at order one: a step accepted, the next
 attempt failing its error test (its Newton iteration ended after one iteration on the previous Jacobian), the
 step cut, a new Jacobian for the new step size, and never two steps alike, so that the order could not rise.
@@ -9,9 +9,12 @@ The solution itself is smooth there: BDF1 steps from a state at phi = 0.17397 wi
 have the local-error estimate 0.16, 0.64, 2.6 at steps 1e-5, 2e-5, 4e-5 (h^2, as it should), and the reduced
 dynamics of the dashpots have rates of at most 70. Measured: 4,818 steps, 1,615 error-test failures, 3,792
 Jacobians; 4,461 of the steps in phi 0.16-0.1795, 3,837 of them at order one with steps of 2e-6-8e-6. With
-the step held below a growth of 1.2 and grown by at most 1.5: 1,282 steps, 278 error-test failures, 971
-Jacobians, the same slack state (phi 0.179482; converged 0.179426, from rtol 1e-7 with either rule) and
-critical voltage (0.108586; 0.108598 before).
+the step held unless it may grow by 1.2, and then grown by at most 1.3: 1,351 steps, 215 error-test failures,
+1,049 Jacobians, the same slack state (phi 0.179482; converged 0.179426, from rtol 1e-7 with either rule) and
+critical voltage (0.108597; 0.108598 before, reference 0.10859). The bounds are measured, not derived: a growth
+of up to 1.5 took 1,282 steps here but moved the fold time of fig. 7b (40 cells) by 4.1e-5 from rtol 1e-6 to
+1e-7 (IDA's own rule: 1.5e-5; this one: 7.3e-6); a growth of exactly 1.2 put it 1.5e-4 from the reference at
+200 cells and rtol 1e-5 (IDA's rule: 7.0e-5; this one: 5.6e-5); holding below 1.3 took 2,077 steps here.
 
 scikit-sundae 1.2 does not expose these two options. They are set on the solver's IDA memory, whose pointer is
 the first field of scikit-sundae's compiled solver object (after the Python object header and the Cython method
@@ -31,16 +34,15 @@ from functools import lru_cache
 @dataclass(frozen=True)
 class StepGrowth:
     """After an accepted step the step is held while the error estimate allows a growth below ``hold_below``,
-    and grows by at most ``max_factor`` (IDA's defaults are 2 and 2: hold or double)."""
+    and grows by at most ``max_factor`` otherwise (IDA's own rule doubles it when it grows it: measured in
+    tests/unit/analyses/test_step_growth.py)."""
 
     hold_below: float = 1.2
-    max_factor: float = 1.5
-
-    def describe(self) -> str:
-        return f"held below a growth of {self.hold_below:g}, grown by at most {self.max_factor:g}"
+    max_factor: float = 1.3
 
 
-#: the growth rule of every IDA segment (measured on the approach to slack: module docstring)
+#: the growth rule of every IDA segment: grow by 1.2-1.3 when the error estimate allows it, else hold (measured
+#: on the approach to slack and on the fold time of fig. 7b: module docstring)
 STEP_GROWTH = StepGrowth()
 
 #: the compiled solver object this module knows the layout of: scikit-sundae's version prefix, the class and
