@@ -322,8 +322,9 @@ def start_costs(log=print) -> dict:
 
 
 def profile(n: int, rtol: float) -> dict:
-    """cProfile of one S1 run: shares of wall time in the Python callbacks, in IDA (and its wrapper), in the
-    stored outputs and in the set-up (inflation, switch-on, landing)."""
+    """cProfile of one S1 run: shares of wall time in the Python callbacks, in IDA (and its wrapper), and the
+    fixed costs apart: the inflation, the switch-on of the voltage, the stored outputs; the rest is the run loop
+    (landing, step bookkeeping, segment set-up)."""
     sc = scene("S1", n, rtol)
     pr = cProfile.Profile()
     pr.enable()
@@ -342,9 +343,16 @@ def profile(n: int, rtol: float) -> dict:
     step = c("_solver.py", "step")
     res, jac, evs = c("dae.py", "residual"), c("segment.py", "jacfn"), c("segment.py", "__call__")
     store = c("recorder.py", "store")
+    # the switch-on stores the first outputs: that time is the outputs' share, not the switch-on's
+    stored_at_switch_on = sum(ct for (fname, _, func), (_, _, _, _, callers) in st.items()
+                              if (Path(fname).name, func) == ("recorder.py", "store")
+                              for (cf, _, cfunc), (_, _, _, ct) in callers.items()
+                              if (Path(cf).name, cfunc) == ("transient.py", "switch_on"))
     shares = {"residual": res, "jacobian": jac, "events": evs,
-              "IDA (inside SUNDIALS + wrapper)": step - res - jac - evs, "outputs (store)": store}
-    shares["set-up and run loop"] = total - sum(shares.values())
+              "IDA (inside SUNDIALS + wrapper)": step - res - jac - evs, "outputs (store)": store,
+              "inflation": c("inflation.py", "inflate_scene"),
+              "switch-on": c("transient.py", "switch_on") - stored_at_switch_on}
+    shares["run loop and the rest"] = total - sum(shares.values())
     return {"total_s": total, "shares": {k: v / total for k, v in shares.items()}}
 
 
