@@ -285,8 +285,9 @@ def slack_approach(log=print) -> dict:
     return out
 
 
-#: a first use of every compiled kernel (the response, the cell terms, the DAE's residual and Jacobian, the
-#: indicator's factorisation and the Morse index) on a small S1 state, timed in a fresh interpreter
+#: a first use of the compiled kernels (the response, the cell terms, the DAE's residual and Jacobian, the
+#: indicator's factorisation and the Morse index) on a small S1 state, then a short S1 run (20 cells, t to 0.5:
+#: the snap's landing and the outputs use kernels the callbacks do not), timed in a fresh interpreter
 _START_PROBE = """
 import time
 t0 = time.perf_counter()
@@ -295,7 +296,12 @@ t1 = time.perf_counter()
 _callback_costs(20, repeat=1)
 from dedae.static.stability import morse_index
 t2 = time.perf_counter()
-print(t1 - t0, t2 - t1)
+from dedae.bench.scenes import scene
+from dedae.analyses.transient import run_transient
+from dataclasses import replace
+run_transient(replace(scene("S1", 20, 1e-6), t_end=0.5, outputs=(0.0, 0.25, 0.5)))
+t3 = time.perf_counter()
+print(t1 - t0, t2 - t1, t3 - t2)
 """
 
 
@@ -315,9 +321,11 @@ def start_costs(log=print) -> dict:
             r = subprocess.run([sys.executable, "-c", _START_PROBE], env=env, capture_output=True, text=True,
                                timeout=1800)
             wall = time.perf_counter() - t0
-            imp, first = (float(v) for v in r.stdout.split()[-2:]) if r.returncode == 0 else (np.nan, np.nan)
-            out[kind] = {"import_s": imp, "first_use_s": first, "process_s": wall}
-            log(f"  start {kind}: import {imp:.2f} s, first use of the kernels {first:.2f} s, process {wall:.2f} s")
+            imp, first, run = ((float(v) for v in r.stdout.split()[-3:]) if r.returncode == 0
+                               else (np.nan, np.nan, np.nan))
+            out[kind] = {"import_s": imp, "first_use_s": first, "first_run_s": run, "process_s": wall}
+            log(f"  start {kind}: import {imp:.2f} s, first use of the kernels {first:.2f} s, a short S1 run "
+                f"{run:.2f} s, process {wall:.2f} s")
     return out
 
 
@@ -505,10 +513,11 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
                  f"{r['event_exact_ms']:.3f} | {inside:.2f} | {r['step_ms'] - inside:.2f} | {r['ms_per_step']:.2f} |")
     if start:
         L += ["", "## Start-up of the compiled kernels (numba, cache=True; fresh interpreter each)", "",
-              "| start | import s | first use of the kernels s | whole process s |", "|---|---|---|---|"]
+              "| start | import s | first use of the kernels s | then a short S1 run s (20 cells, t to 0.5) | "
+              "whole process s |", "|---|---|---|---|---|"]
         L += [f"| {k} ({'empty kernel cache: compiles' if k == 'cold' else 'cache loaded'}) | "
-              f"{_fmt(v['import_s'], '.2f')} | {_fmt(v['first_use_s'], '.2f')} | {_fmt(v['process_s'], '.2f')} |"
-              for k, v in start.items()]
+              f"{_fmt(v['import_s'], '.2f')} | {_fmt(v['first_use_s'], '.2f')} | {_fmt(v.get('first_run_s'), '.2f')} | "
+              f"{_fmt(v['process_s'], '.2f')} |" for k, v in start.items()]
     if slack:
         L += ["", "## The approach to slack (fig. 12 ramp K = 0.5, Vc = 525, to phi = 0.2, 80 cells, rtol 1e-6)", "",
               "| IDA steps | Jacobians | wall s | status | ends at phi | critical phi (reference 0.10859) |",
