@@ -52,3 +52,15 @@ def test_an_unknown_solver_object_keeps_idas_defaults():
 
     assert sg.ida_memory(NotASolver()) is None
     assert sg.apply_step_growth(NotASolver()) is False
+
+
+def test_a_run_says_when_its_segments_keep_idas_rule(monkeypatch):
+    """The rule is set on every segment of a run; where it cannot be, the archive's info says so."""
+    from dedae.io.config import load_config
+    from dedae.studies.job import run_config
+    from dedae.transient import segment
+
+    cfg = load_config("fig09_constant_phi012_vc275", ["numerics.cells=10", "time.t_end=0.1", "time.outputs=3"])
+    assert "ida_step_growth" not in run_config(cfg).info
+    monkeypatch.setattr(segment, "apply_step_growth", lambda solver: False)
+    assert run_config(cfg).info["ida_step_growth"].startswith("IDA's defaults")
