@@ -29,12 +29,13 @@ from dedae.transient.dae import BalloonDAE
 
 #: the Newton correction's rate per unit arclength: drift off E = 0 decays like exp(-RELAX s / leg length)
 RELAX = 20.0
-#: a step of the leg may change the snap-through indicator by at most this fraction of its size there, and by
-#: INDICATOR_FLOOR x the recovery level where it is near zero. A fold pair closer than one step (an S of the
-#: trajectory: ramp K = 0.1, Vc = 275, V 5.209 -> 5.225 at 40 cells, where the indicator dips to about -0.01
-#: of the recovery level) has the same sign of dt/ds at both ends of the step and was stepped over; with the
-#: bound the steps near the indicator's zero are short enough to see dt/ds change sign. A floor of 1/16 still
-#: let that S pass at rtol 1e-6; 1e-3 resolves it at rtol 1e-5 ... 1e-8 for about 40 more leg steps.
+#: where the snap-through indicator turns from falling to rising inside a step of the leg, the step may change
+#: it by at most this fraction of its size (and by INDICATOR_FLOOR x the recovery level near zero). A fold pair
+#: closer than one step (an S of the trajectory: ramp K = 0.1, Vc = 275, V 5.209 -> 5.225 at 40 cells, where
+#: the indicator dips to about -0.01 of the recovery level) has the same sign of dt/ds at both ends of the step
+#: and was stepped over; under the bound the steps around the indicator's minimum are short enough to see
+#: dt/ds change sign. Measured there: a bound of 0.5 or a floor of 1/16 still let that S pass at rtol 1e-6;
+#: 0.25 and 1e-3 resolve it at rtol 1e-5 ... 1e-8. A monotone fall (the approach to slack) is not held back.
 INDICATOR_CHANGE = 0.25
 INDICATOR_FLOOR = 1e-3
 
@@ -161,14 +162,32 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
     events = ((fold, -1, "fold"), (recovered, 1, "recovered"), (stop, 1, "stop"), (crossed, -1, "event"))
     floor = INDICATOR_FLOOR * recovered_at
 
+    # whether the indicator was falling along the leg at the start of the step: at the leg's start it is (the
+    # leg begins where it fell to its threshold), so that a first step over a fold pair is caught too
+    falling = [True]
+    n_s = dae.layout.n_shape
+
+    def slope(Y, h_ref: float) -> float:
+        # d(indicator)/ds at Y by a forward difference along the tangent, a thousandth of the step
+        h = 1e-3 * h_ref
+        return (indicator(Y + h * leg.tangent(Y)[0]) - indicator(Y)) / h
+
     def small_turn(Y_a, Y_b) -> bool:
-        # the indicator changes little over a step (relative, or near zero absolute): a step that crosses a
-        # fold pair (an S of the curve, the unstable middle between its ends) changes it a lot though its ends
-        # have the same sign of dt/ds and the same orientation
+        # A step across a fold pair (an S of the curve, its unstable middle between the ends) leaves dt/ds and
+        # the orientation the same at both ends: what shows is the indicator falling at the step's start and
+        # rising at its end, a minimum inside that may lie below zero. Such a step must be short enough that
+        # the indicator changes little over it (relative, or near zero absolute); a monotone fall (the
+        # approach to slack) or rise is not held back.
         lam_a, lam_b = indicator(Y_a), indicator(Y_b)
         if not (np.isfinite(lam_a) and np.isfinite(lam_b)):
             return True
-        return abs(lam_b - lam_a) <= INDICATOR_CHANGE * max(abs(lam_a), abs(lam_b), floor)
+        d = Y_b - Y_a
+        length = float(np.sqrt(d[-1] ** 2 + leg.w @ d[:n_s] ** 2))
+        rising = slope(Y_b, length) > 0.0
+        if falling[0] and rising and abs(lam_b - lam_a) > INDICATOR_CHANGE * max(abs(lam_a), abs(lam_b), floor):
+            return False
+        falling[0] = not rising
+        return True
 
     reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events, _safe_guard(small_turn))
     if not path.pieces:

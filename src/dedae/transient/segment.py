@@ -36,6 +36,9 @@ def hermite(a, b, t):
 #: it IDA stepped across a small fold (V 5.209 -> 5.225; ramp K = 0.1, Vc = 275) at rtol >= 1e-7: the indicator
 #: dips to zero and back inside one step, and the corrector converged on the far branch.
 FOLD_APPROACH = 0.5
+#: ... once the indicator is below this multiple of the fold event's threshold (far from a fold IDA's own
+#: error control is the bound, and a slow fall of the indicator, as towards slack, is not held back)
+FOLD_NEAR = 4.0
 
 
 def time_to_fold(t_a: float, lam_a: float, t_b: float, lam_b: float) -> float:
@@ -159,9 +162,12 @@ class Segment:
         lam = self._indicator_at(step.t)
         if lam is None:
             return
-        if self.indicator_at is not None:
+        near = lam < FOLD_NEAR * self.events.settings.fold_threshold
+        if self.indicator_at is not None and near:
             left = time_to_fold(*self.indicator_at, step.t, lam)
             self.fold_bound = step.t + FOLD_APPROACH * left if np.isfinite(left) else np.inf
+        else:
+            self.fold_bound = np.inf
         self.indicator_at = (step.t, lam)
 
     def _indicator_at(self, t: float) -> float | None:
