@@ -123,6 +123,51 @@ class ArclengthLeg:
         return dY, cY
 
 
+class _IndicatorWatch:
+    """The snap-through indicator along a leg (each point evaluated once: the recovery event and the step guard
+    both ask, and a step's start is the last one's end) and the guard of the leg's steps against fold pairs."""
+
+    def __init__(self, leg: ArclengthLeg, indicator_of, recovered_at: float):
+        self.leg, self.indicator_of = leg, indicator_of
+        self.floor = INDICATOR_FLOOR * recovered_at
+        self.n_s = leg.dae.layout.n_shape
+        self.memo: dict = {}
+        # whether the indicator was falling along the leg at the start of the step: at the leg's start it is
+        # (the leg begins where it fell to its threshold), so that a first step over a fold pair is caught too
+        self.falling = True
+
+    def __call__(self, Y) -> float:
+        key = Y.tobytes()
+        if key not in self.memo:
+            if len(self.memo) > 8:
+                self.memo.clear()
+            self.memo[key] = self.indicator_of(float(Y[-1]), Y[:-1])
+        return self.memo[key]
+
+    def slope(self, Y, h_ref: float) -> float:
+        """d(indicator)/ds at Y by a forward difference along the tangent, a thousandth of ``h_ref``."""
+        h = 1e-3 * h_ref
+        return (self(Y + h * self.leg.tangent(Y)[0]) - self(Y)) / h
+
+    def accept(self, Y_a, Y_b) -> bool:
+        """Whether a step from Y_a to Y_b may stand. A step across a fold pair (an S of the curve, its unstable
+        middle between the ends) leaves dt/ds and the orientation the same at both ends: what shows is the
+        indicator falling at the step's start and rising at its end, a minimum inside that may lie below zero.
+        Such a step must be short enough that the indicator changes little over it (INDICATOR_CHANGE); a
+        monotone fall (the approach to slack) or rise is not held back."""
+        lam_a, lam_b = self(Y_a), self(Y_b)
+        if not (np.isfinite(lam_a) and np.isfinite(lam_b)):
+            return True
+        d = Y_b - Y_a
+        length = float(np.sqrt(d[-1] ** 2 + self.leg.w @ d[:self.n_s] ** 2))
+        rising = self.slope(Y_b, length) > 0.0
+        if self.falling and rising and abs(lam_b - lam_a) > INDICATOR_CHANGE * max(abs(lam_a), abs(lam_b),
+                                                                                   self.floor):
+            return False
+        self.falling = not rising
+        return True
+
+
 def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_stop: float, indicator_of,
                   recovered_at: float, state_values, s_max: float = 1.0) -> LegEnd:
     """Integrate the run's DAE in arclength from the consistent state (t0, y0) until the fold (dt/ds falls
@@ -144,52 +189,13 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
 
     v0 = np.sign(state_values(t0, y0))
     fold = _safe(lambda s, Y: leg.tangent(Y)[0][-1])
-    memo: dict = {}
-
-    def indicator(Y) -> float:
-        # each step end is asked for twice (the recovery event, the step guard) and the guard's start is the last end
-        key = Y.tobytes()
-        if key not in memo:
-            if len(memo) > 8:
-                memo.clear()
-            memo[key] = indicator_of(float(Y[-1]), Y[:-1])
-        return memo[key]
-
-    recovered = _safe(lambda s, Y: indicator(Y) - recovered_at)
+    watch = _IndicatorWatch(leg, indicator_of, recovered_at)
+    recovered = _safe(lambda s, Y: watch(Y) - recovered_at)
     stop = _safe(lambda s, Y: Y[-1] - t_stop)
     # positive while every state-event value keeps its sign from the leg's start
     crossed = _safe(lambda s, Y: float(np.min(np.where(v0 != 0, state_values(float(Y[-1]), Y[:-1]) * v0, 1.0))))
     events = ((fold, -1, "fold"), (recovered, 1, "recovered"), (stop, 1, "stop"), (crossed, -1, "event"))
-    floor = INDICATOR_FLOOR * recovered_at
-
-    # whether the indicator was falling along the leg at the start of the step: at the leg's start it is (the
-    # leg begins where it fell to its threshold), so that a first step over a fold pair is caught too
-    falling = [True]
-    n_s = dae.layout.n_shape
-
-    def slope(Y, h_ref: float) -> float:
-        # d(indicator)/ds at Y by a forward difference along the tangent, a thousandth of the step
-        h = 1e-3 * h_ref
-        return (indicator(Y + h * leg.tangent(Y)[0]) - indicator(Y)) / h
-
-    def small_turn(Y_a, Y_b) -> bool:
-        # A step across a fold pair (an S of the curve, its unstable middle between the ends) leaves dt/ds and
-        # the orientation the same at both ends: what shows is the indicator falling at the step's start and
-        # rising at its end, a minimum inside that may lie below zero. Such a step must be short enough that
-        # the indicator changes little over it (relative, or near zero absolute); a monotone fall (the
-        # approach to slack) or rise is not held back.
-        lam_a, lam_b = indicator(Y_a), indicator(Y_b)
-        if not (np.isfinite(lam_a) and np.isfinite(lam_b)):
-            return True
-        d = Y_b - Y_a
-        length = float(np.sqrt(d[-1] ** 2 + leg.w @ d[:n_s] ** 2))
-        rising = slope(Y_b, length) > 0.0
-        if falling[0] and rising and abs(lam_b - lam_a) > INDICATOR_CHANGE * max(abs(lam_a), abs(lam_b), floor):
-            return False
-        falling[0] = not rising
-        return True
-
-    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events, _safe_guard(small_turn))
+    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events, _safe_guard(watch.accept))
     if not path.pieces:
         return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
                       np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, message)
