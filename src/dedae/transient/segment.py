@@ -32,9 +32,11 @@ def hermite(a, b, t):
 
 #: A step is kept to this fraction of the time left to a fold as the last two steps' fold indicators predict it.
 #: Near a fold the indicator falls as the square root of the time left (a saddle-node: its square is linear in t),
-#: so a step bounded this way ends before the fold and the indicator's threshold is met at a step's end. Without
-#: it IDA stepped across a small fold (V 5.209 -> 5.225; ramp K = 0.1, Vc = 275) at rtol >= 1e-7: the indicator
-#: dips to zero and back inside one step, and the corrector converged on the far branch.
+#: so a step bounded this way ends before the fold and the fold event's threshold is met at a step's end: an IDA
+#: step, like a step of the arclength leg (transient/fold.py), could otherwise carry the state across a fold pair
+#: narrower than the step, the indicator dipping through zero and back inside it. A safeguard: on the measured
+#: case (ramp K = 0.1, Vc = 275, V 5.209 -> 5.225) the leg's own bound was what found the fold; this one costs
+#: 29 more steps on the fig. 12 K = 0.5 ramp (1,380 against 1,351).
 FOLD_APPROACH = 0.5
 #: ... once the indicator is below this multiple of the fold event's threshold (far from a fold IDA's own
 #: error control is the bound, and a slow fall of the indicator, as towards slack, is not held back)
