@@ -19,21 +19,12 @@ from dedae.io.config import Config
 from _io_synthetic import make_result
 from support import TESTS
 
-SCENE = "voltage:\n  phi: 0.12\nair:\n  chamber_volume: 275\n"
 
 
 @pytest.fixture
 def api(fake_solver):
     """The solvers behind the CLI, faked (see conftest.fake_solver)."""
     return fake_solver
-
-
-@pytest.fixture
-def scene(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    f = tmp_path / "scene.yaml"
-    f.write_text(SCENE)
-    return f
 
 
 def _files(root):

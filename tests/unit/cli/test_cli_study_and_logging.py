@@ -12,17 +12,8 @@ from dedae.studies import progress as progress_mod
 from dedae.studies import sweep
 from dedae.studies.table import is_study_table
 
-SCENE = "voltage:\n  phi: 0.12\nair:\n  chamber_volume: 275\n"
 BASE = {"material": {"k": 0.5}, "voltage": {"program": "ramp", "rate": 1.0, "phi_end": 0.2},
         "time": {"outputs": 4}, "numerics": {"cells": 10}}
-
-
-@pytest.fixture
-def scene(tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    f = tmp_path / "scene.yaml"
-    f.write_text(SCENE)
-    return f
 
 
 def _study_table(tmp_path):
