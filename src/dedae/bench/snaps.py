@@ -26,7 +26,7 @@ from dedae.analyses.transient import run_transient
 from dedae.io.config import load_config
 from dedae.io.scenes import shipped_scenes
 
-#: the cells of the coarse setting (2N the fine one) and how much longer a fine run may take
+#: the cells of the coarse setting (2N the fine one)
 CELLS = 40
 
 

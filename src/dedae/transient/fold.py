@@ -31,11 +31,11 @@ from dedae.transient.dae import BalloonDAE
 RELAX = 20.0
 #: where the snap-through indicator turns from falling to rising inside a step of the leg, the step may change
 #: it by at most this fraction of its size (and by INDICATOR_FLOOR x the recovery level near zero). A fold pair
-#: closer than one step (an S of the trajectory: ramp K = 0.1, Vc = 275, V 5.209 -> 5.225 at 40 cells, where
-#: the indicator dips to about -0.01 of the recovery level) has the same sign of dt/ds at both ends of the step
-#: and was stepped over; under the bound the steps around the indicator's minimum are short enough to see
-#: dt/ds change sign. Measured there: a bound of 0.5 or a floor of 1/16 still let that S pass at rtol 1e-6;
-#: 0.25 and 1e-3 resolve it at rtol 1e-5 ... 1e-8. A monotone fall (the approach to slack) is not held back.
+#: closer than one step (an S of the trajectory: ramp K = 0.1, Vc = 275, V 5.209 -> 5.225 at 40 cells) has the
+#: same sign of dt/ds at both ends of the step and was stepped over; under the bound the steps around the
+#: indicator's minimum are short enough to see dt/ds change sign. Measured on that ramp: a bound of 0.5, or a
+#: floor of 1/16, still let the S pass at rtol 1e-6; 0.25 and 1e-3 find it at rtol 1e-5, 1e-6 and 1e-7 (test).
+#: A monotone fall (the approach to slack) is not held back.
 INDICATOR_CHANGE = 0.25
 INDICATOR_FLOOR = 1e-3
 
@@ -195,7 +195,8 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
     # positive while every state-event value keeps its sign from the leg's start
     crossed = _safe(lambda s, Y: float(np.min(np.where(v0 != 0, state_values(float(Y[-1]), Y[:-1]) * v0, 1.0))))
     events = ((fold, -1, "fold"), (recovered, 1, "recovered"), (stop, 1, "stop"), (crossed, -1, "event"))
-    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events, _safe_guard(watch.accept))
+    guard = _safe(watch.accept, fallback=True)
+    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events, guard)
     if not path.pieces:
         return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
                       np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, message)
@@ -222,23 +223,14 @@ def bracketed_root(f, a: float, b: float) -> float:
     return brentq(f, a, b, xtol=1e-15 * max(1.0, abs(b)), rtol=4 * np.finfo(float).eps)
 
 
-def _safe_guard(fn):
-    """A step guard that accepts where the states cannot be evaluated (the events then decide)."""
-    def accept(Y_a, Y_b):
+def _safe(fn, fallback=np.nan):
+    """``fn`` returning ``fallback`` where the state cannot be evaluated: an event function then reads no
+    crossing (NaN), a step guard accepts (True, the events decide)."""
+    def value(*args):
         try:
-            return bool(fn(Y_a, Y_b))
+            return fn(*args)
         except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
-            return True
-    return accept
-
-
-def _safe(fn):
-    """An event function that is NaN where the state cannot be evaluated (no crossing is read from it)."""
-    def value(s, Y):
-        try:
-            return fn(s, Y)
-        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
-            return np.nan
+            return fallback
     return value
 
 

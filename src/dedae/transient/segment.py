@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dedae.model.material import InadmissibleState
+from dedae.static.continuation import fold_by_extrapolation
 from dedae.transient.dae import BalloonDAE
 from dedae.transient.events import DIRECTIONS, N_EVENTS, EventSettings, event_values
 from dedae.transient.step_growth import apply_step_growth
@@ -48,13 +49,13 @@ def time_to_fold(t_a: float, lam_a: float, t_b: float, lam_b: float) -> float:
     inf where the indicator does not fall (or is not positive)."""
     if not (t_b > t_a and lam_b > 0.0 and lam_a > lam_b):
         return np.inf
-    slope = (lam_b * lam_b - lam_a * lam_a) / (t_b - t_a)
-    return lam_b * lam_b / -slope
+    return fold_by_extrapolation((t_a, t_b), (lam_a, lam_b)) - t_b
 
 
 class EventFunction:
     """IDA's event function of a segment: the five event values at each state IDA asks about, and the
-    history of the fold indicator (time, value) that the fold's extrapolation reads."""
+    history of the fold indicator (time, value), from which the segment reads the indicator at its steps'
+    ends (FOLD_APPROACH)."""
 
     def __init__(self, dae: BalloonDAE, settings: EventSettings):
         self.dae = dae
