@@ -264,6 +264,14 @@ def cmd_info(args) -> int:
     c = d["critical"]
     if c:
         lines.append("  critical: " + ", ".join(f"{k} = {_fmt(v)}" for k, v in c.items()))
+    x = d.get("extrapolation")
+    if x:
+        cells = x.get("cells")
+        est = x.get("error_estimate") or {}
+        lines.append(f"  extrapolation: {x['method']}" + (f" from {cells[0]} and {cells[1]} cells" if cells else "")
+                     + (f", estimated error of the {cells[1]}-cell run in V {_fmt(est['V'], '.2g')}"
+                        if cells and est.get("V") is not None else "")
+                     + (f"; {x['note']}" if x.get("note") else ""))
     lines.append(f"  solver: {s['steps']} steps, {s['residual_evals']} residual evals, "
                  f"{s['jacobian_evals']} jacobian evals, {_fmt(s['wall_s'], '.3g')} s"
                  + (f" ({s['linear_solver']})" if s.get("linear_solver") else ""))

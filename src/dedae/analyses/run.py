@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dedae.analyses.curve import run_curve
+from dedae.analyses.extrapolation import not_extrapolated, run_extrapolated
 from dedae.analyses.observer import SILENT, Observer
 from dedae.analyses.quasistatic import run_quasistatic
 from dedae.analyses.result import Result
@@ -12,5 +13,13 @@ DRIVERS = {"transient": run_transient, "quasistatic": run_quasistatic, "curve": 
 
 
 def run_scene(scene, observer: Observer = SILENT) -> Result:
-    """Run a scene with the driver its analysis asks for."""
-    return DRIVERS[scene.analysis](scene, observer)
+    """Run a scene with the driver its analysis asks for; with ``numerics.extrapolation: richardson`` a run in
+    time of a viscoelastic membrane runs on N and 2N cells, extrapolated (:mod:`dedae.analyses.extrapolation`)."""
+    driver = DRIVERS[scene.analysis]
+    if scene.extrapolation != "richardson":
+        return driver(scene, observer)
+    if scene.analysis != "transient" or scene.material.n_branches == 0:
+        result = driver(scene, observer)  # a quasi-static path has no common instants to combine
+        return not_extrapolated(result, "not applied: a hyperelastic membrane follows a quasi-static path")
+    return run_extrapolated(scene, driver, observer)
+

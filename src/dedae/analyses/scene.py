@@ -49,6 +49,8 @@ class Scene:
     curve_p_max: float
     curve_V_max: float
     curve_points: int
+    extrapolation: str = "none"  # none | richardson (numerics.extrapolation)
+    fine_grid: Grid | None = None  # richardson: the grid of 2N cells of the same map (analyses/extrapolation.py)
 
 
 def material_from(cfg: Mapping[str, Any]) -> Material:
@@ -61,9 +63,11 @@ def material_from(cfg: Mapping[str, Any]) -> Material:
     return Material.paper(k, jlim)
 
 
-def grid_from(cfg: Mapping[str, Any]) -> Grid:
+def grid_from(cfg: Mapping[str, Any], refinement: int = 1) -> Grid:
+    """The grid of a resolved config; ``refinement`` times its cells on the same map (uniform cells in the map's
+    variable, so the refined grid holds every node of the unrefined one)."""
     num = cfg["numerics"]
-    n = int(num["cells"])
+    n = int(num["cells"]) * int(refinement)
     if num["grid"] == "uniform":
         return Grid.uniform(n)
     return Grid.graded(n, float(num["grading"]))
@@ -95,4 +99,6 @@ def scene_from(config) -> Scene:
         verify_snaps=bool(ev["verify_snaps"]),
         curve_limit=cur["limit"], curve_p_max=float(cur["p_max"]), curve_V_max=float(cur["V_max"]),
         curve_points=int(cur["points"]),
+        extrapolation=num["extrapolation"],
+        fine_grid=grid_from(cfg, 2) if num["extrapolation"] == "richardson" else None,
     )

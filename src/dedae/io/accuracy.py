@@ -16,6 +16,13 @@ class AccuracySettings:
     cells: int
     rtol: float
     atol: float
+    extrapolation: str = "none"  # richardson: runs on cells and 2 cells, extrapolated (fourth order)
+
+    @property
+    def cost(self) -> float:
+        """The model's cost in cell-steps: (N + STEP_OVERHEAD_CELLS) per run, both runs for richardson."""
+        runs = (self.cells, 2 * self.cells) if self.extrapolation == "richardson" else (self.cells,)
+        return float(sum(n + STEP_OVERHEAD_CELLS for n in runs))
 
 
 #: Measured error model of the graded grid (``dedae bench``): the largest relative error of V(t) is
@@ -31,19 +38,39 @@ C_CURVE = 12.0
 SPACE_SHARE = 0.8
 RTOL_SHARE = 0.1
 MIN_CELLS, MAX_CELLS = 20, 4000
+#: Measured error model of Richardson's extrapolation from N and 2N cells (analyses/extrapolation.py): the
+#: largest relative error of the extrapolated V(t) is C_RICHARDSON / N^4 (fourth order; err N^4 = 7.6 at
+#: N = 40 and 7.5 at N = 80 on S1, 9.8 and 10.4 on S2, rtol 1e-8, docs/numerics.md, Richardson).
+C_RICHARDSON = 10.5
+#: Richardson's coarse grid has at least this many cells: below it the two grids may disagree on a fold
+RICHARDSON_MIN_CELLS = 40
+#: A step costs about (N + STEP_OVERHEAD_CELLS) cell-terms: 0.9 ms at N = 40, 1.3 ms at N = 100 on S1, the
+#: part outside the kernels worth about 100 cells (docs/numerics.md, step cost); the step counts of the two
+#: grids are alike (620-750 on S1 at rtol 1e-8 from 20 to 160 cells)
+STEP_OVERHEAD_CELLS = 100
 
 
-def accuracy_settings(accuracy: float, analysis: str = "transient") -> AccuracySettings:
-    """N, rtol and atol for a requested relative error ``accuracy`` in V (numerics.accuracy).
+def accuracy_settings(accuracy: float, analysis: str = "transient", dashpots: bool = True) -> AccuracySettings:
+    """N, rtol, atol and the extrapolation for a requested relative error ``accuracy`` in V (numerics.accuracy).
 
     Runs in time: N = ceil(sqrt(C_SPACE / (SPACE_SHARE accuracy))) cells and rtol = RTOL_SHARE accuracy,
     atol = 1e-2 rtol (the states are O(1)). p-V curves (``analysis`` curve): N = ceil(sqrt(C_CURVE / accuracy))
-    on their g = 3 grid, the same rtol and atol (unused there). Monotone: a smaller accuracy never gives fewer
-    cells or a looser tolerance. The pole stretch converges with a larger constant (about 1.3 times V's error
+    on their g = 3 grid, the same rtol and atol (unused there). Runs in time of a membrane with ``dashpots`` take
+    Richardson's extrapolation from N_c and 2 N_c cells, N_c = ceil((C_RICHARDSON / (SPACE_SHARE accuracy))^(1/4))
+    (at least RICHARDSON_MIN_CELLS), where its modelled cost is lower (a hyperelastic membrane follows a
+    quasi-static path, which is not extrapolated). Monotone: a smaller accuracy never gives a looser tolerance or
+    a lower modelled cost, nor fewer cells with the same extrapolation. The pole stretch converges with a larger constant (about 1.3 times V's error
     on S1 and S2)."""
     model = C_CURVE if analysis == "curve" else C_SPACE / SPACE_SHARE
     n = int(np.clip(np.ceil(np.sqrt(model / accuracy)), MIN_CELLS, MAX_CELLS))
     rtol = min(1e-3, float(f"{RTOL_SHARE * accuracy:.12g}"))  # 1e-06, not 1.0000000000000002e-06
-    return AccuracySettings(n, rtol, float(f"{rtol / 100.0:.12g}"))
+    atol = float(f"{rtol / 100.0:.12g}")
+    plain = AccuracySettings(n, rtol, atol)
+    if analysis != "transient" or not dashpots:
+        return plain
+    n_coarse = int(np.clip(np.ceil((C_RICHARDSON / (SPACE_SHARE * accuracy)) ** 0.25), RICHARDSON_MIN_CELLS,
+                           MAX_CELLS // 2))
+    extrapolated = AccuracySettings(n_coarse, rtol, atol, "richardson")
+    return extrapolated if extrapolated.cost < plain.cost else plain
 
 

@@ -544,4 +544,7 @@ def _info(f) -> dict:
                    "linear_solver": _attr_text(a.get("solver_linear_solver", ""))},
         "provenance": provenance,
     }
+    extrapolation = json.loads(_attr_text(a.get("info", "{}"))).get("extrapolation")
+    if extrapolation is not None:  # numerics.extrapolation: how the run's numbers were combined
+        out["extrapolation"] = extrapolation
     return json_safe(out)

@@ -50,6 +50,7 @@ DEFAULTS: dict[str, Any] = {
         "grading": None,  # null: by analysis (_resolve_grading)
         "linear_solver": "sparse",
         "accuracy": None,
+        "extrapolation": "none",
         "max_steps": 200000,
     },
     "events": {
@@ -223,8 +224,9 @@ def _resolve_accuracy(data: dict, explicit: set) -> None:
 
     num = data["numerics"]
     acc = num["accuracy"]
-    picked = accuracy_settings(float(acc), data["analysis"]) if acc is not None else None
-    for key in ("cells", "rtol", "atol"):
+    dashpots = float(data["material"]["k"]) < 1.0  # k = 1: hyperelastic, no branch
+    picked = accuracy_settings(float(acc), data["analysis"], dashpots) if acc is not None else None
+    for key in ("cells", "rtol", "atol", "extrapolation"):
         if not _given_in(explicit, f"numerics.{key}"):
             num[key] = getattr(picked, key) if picked is not None else DEFAULTS["numerics"][key]
 
@@ -586,6 +588,11 @@ SCHEMA: dict[str, Key] = {
                              "a requested relative error in V: picks numerics.cells, rtol and atol where those "
                              "are not set explicitly, from the measured error model of runs in time or, for "
                              "analysis: curve, of the curves' grid (null: the keys' own defaults)"),
+    "numerics.extrapolation": Key(choice("none", "richardson"), "-",
+                                  "richardson: a run in time on numerics.cells and on twice as many cells, its V, "
+                                  "p, pole stretch, potential and event instants extrapolated to fourth order in "
+                                  "1/N (fields from the finer grid); picked by numerics.accuracy where that is "
+                                  "cheaper"),
     "numerics.max_steps": Key(num(1, allowed="an integer > 0", integer=True), NONE,
                               "a transient run taking more IDA steps ends 'failed'"),
     "events.snap_through": Key(choice("jump", "stop"), "-",
@@ -711,6 +718,9 @@ def _consistency(d: dict) -> None:
     if d["analysis"] == "quasistatic" and any(b["jlim"] != mat["jlim"] for b in mat["branches"] or ()):
         raise ConfigError("material.branches", "a branch with its own jlim keeps dashpot states, which a "
                           "quasistatic path has not", "branches with jlim = material.jlim, or analysis transient")
+    if d["numerics"]["extrapolation"] != "none" and d["analysis"] != "transient":
+        raise ConfigError("numerics.extrapolation", f"{d['numerics']['extrapolation']!r} applies to runs in time, "
+                          f"not to analysis {d['analysis']}", "none, or analysis transient")
     if volt["program"] == "table" and volt["table"] is None:
         raise ConfigError("voltage.table", "missing, but voltage.program is 'table'",
                           f"a list of [t, phi] pairs with strictly increasing t >= 0 and 0 <= phi <= {PHI_MAX:g}")

@@ -252,10 +252,37 @@ def test_accuracy_maps_monotonically():
     from dedae.io.accuracy import accuracy_settings
 
     accs = [0.09, 3e-2, 1e-2, 1e-3, 1e-4, 3e-5, 1e-5, 1e-6, 1e-7]
-    picks = [accuracy_settings(a) for a in accs]
-    for a, b in zip(picks[:-1], picks[1:]):
-        assert b.cells >= a.cells and b.rtol <= a.rtol and b.atol <= a.atol
-    assert picks[-1].cells > picks[0].cells and picks[-1].rtol < picks[0].rtol
+    for dashpots in (True, False):
+        picks = [accuracy_settings(a, dashpots=dashpots) for a in accs]
+        for a, b in zip(picks[:-1], picks[1:]):
+            assert b.rtol <= a.rtol and b.atol <= a.atol and b.cost >= a.cost
+            if a.extrapolation == b.extrapolation:
+                assert b.cells >= a.cells
+        assert picks[-1].cost > picks[0].cost and picks[-1].rtol < picks[0].rtol
+    # loose requests run once on N cells; tight ones of a viscoelastic run extrapolate from N and 2N cells
+    # (fourth order), which the cost model prefers from 5e-5 down (docs/numerics.md, Richardson)
+    assert accuracy_settings(1e-3).extrapolation == "none"
+    tight = accuracy_settings(1e-6)
+    assert tight.extrapolation == "richardson" and tight.cells < accuracy_settings(1e-4).cells
+    assert accuracy_settings(1e-6, dashpots=False).extrapolation == "none"
+    assert accuracy_settings(1e-6, "curve").extrapolation == "none"
+
+
+def test_accuracy_of_a_hyperelastic_run_in_time_does_not_extrapolate():
+    """A hyperelastic membrane follows a quasi-static path, which is not extrapolated: its accuracy picks the
+    plain grid (a Richardson pick would leave it on the coarse grid alone)."""
+    visco = load_config({"numerics": {"accuracy": 1e-6}})
+    hyper = load_config({"material": {"k": 1.0}, "numerics": {"accuracy": 1e-6}})
+    assert visco.get("numerics.extrapolation") == "richardson"
+    assert hyper.get("numerics.extrapolation") == "none" and hyper.get("numerics.cells") > visco.get("numerics.cells")
+    # an explicit key wins
+    assert load_config({"numerics": {"accuracy": 1e-6, "extrapolation": "none"}}).get("numerics.extrapolation") == "none"
+
+
+def test_extrapolation_applies_to_runs_in_time_only():
+    with pytest.raises(ConfigError, match="numerics.extrapolation"):
+        load_config({"analysis": "curve", "voltage": {"program": "constant"},
+                     "numerics": {"extrapolation": "richardson"}})
 
 
 def test_accuracy_is_resolved_into_the_config_so_its_yaml_reruns_the_same_numerics():
