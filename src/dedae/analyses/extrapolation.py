@@ -36,6 +36,8 @@ from dedae.analyses.result import Event, Result, SolverStats
 #: the grid ratio of the two runs and the order of the term it cancels
 REFINEMENT = 2
 ORDER = 2
+#: how many times a pair whose runs met different events moves one level finer
+FINER_LEVELS = 1
 #: scalars of a run whose error is smooth in h (fields and the stability indicator are kept as the fine run's)
 SCALARS = ("V", "p", "phi", "pole_stretch", "potential")
 #: event data with an error smooth in h (an event's X is a cell's midpoint: not extrapolated)
@@ -90,15 +92,36 @@ class _CoarseObserver(Observer):
 
 
 def run_extrapolated(scene, run, observer: Observer = SILENT) -> Result:
-    """Run ``scene`` with ``run`` (a driver: scene, observer -> Result) on its grid and on ``scene.fine_grid``
-    and combine the two (module docstring). A coarse run that was interrupted is returned as it is."""
+    """Run ``scene`` with ``run`` (a driver: scene, observer -> Result) on its grid and on the grid of twice the
+    cells, and combine the two (module docstring). Where the two runs meet different events (a fold the coarse
+    grid resolves differently), the pair moves one level finer, (2N, 4N), once. A run that was interrupted is
+    returned as it is."""
     coarse = run(scene, _CoarseObserver(observer))
     if coarse.status == "interrupted":
         return not_extrapolated(coarse, "interrupted in the run on the coarse grid: nothing extrapolated")
-    fine = run(dataclasses.replace(scene, grid=scene.fine_grid), observer)
-    if fine.status == "interrupted":
-        return not_extrapolated(fine, "interrupted in the run on the fine grid: nothing extrapolated")
-    return combine(coarse, fine)
+    for level in range(1 + FINER_LEVELS):
+        fine = run(dataclasses.replace(scene, grid=scene.grid.refined(REFINEMENT ** (level + 1))), observer)
+        if fine.status == "interrupted":
+            return not_extrapolated(fine, "interrupted in the run on the fine grid: nothing extrapolated")
+        if _agreement(coarse, fine).matched or level == FINER_LEVELS:
+            break
+        skipped = coarse
+        coarse = fine
+    result = combine(coarse, fine)
+    if level:
+        note = (f"the runs on {len(skipped.X) - 1} and {len(coarse.X) - 1} cells met different events: "
+                f"extrapolated from {len(coarse.X) - 1} and {len(fine.X) - 1} cells")
+        record = result.info["extrapolation"]
+        record["note"] = "; ".join(n for n in (note, record["note"]) if n)
+        result = dataclasses.replace(result, solver=_summed(skipped.solver, result.solver))
+    return result
+
+
+def _summed(a: SolverStats, b: SolverStats) -> SolverStats:
+    """The cost of two runs: their counts and wall times added (the linear solver and details of ``b``)."""
+    return SolverStats(steps=a.steps + b.steps, residual_evals=a.residual_evals + b.residual_evals,
+                       jacobian_evals=a.jacobian_evals + b.jacobian_evals, wall_s=a.wall_s + b.wall_s,
+                       linear_solver=b.linear_solver, extra=dict(b.extra))
 
 
 def not_extrapolated(result: Result, note: str) -> Result:
@@ -243,10 +266,7 @@ def combine(coarse: Result, fine: Result) -> Result:
         events_matched=bool(agree.matched), extrapolated_until=None if math.isinf(agree.until) else agree.until,
         note=agree.note, error_estimate=estimate, coarse_status=coarse.status,
         coarse_solver=dataclasses.asdict(coarse.solver), fine_solver=dataclasses.asdict(fine.solver))
-    a, b = coarse.solver, fine.solver
-    stats = SolverStats(steps=a.steps + b.steps, residual_evals=a.residual_evals + b.residual_evals,
-                        jacobian_evals=a.jacobian_evals + b.jacobian_evals, wall_s=a.wall_s + b.wall_s,
-                        linear_solver=b.linear_solver, extra=dict(b.extra))
     return dataclasses.replace(fine, t=t, scalars=scalars, events=events,
-                               critical=_combined_critical(coarse, fine, agree), solver=stats,
+                               critical=_combined_critical(coarse, fine, agree),
+                               solver=_summed(coarse.solver, fine.solver),
                                info={**fine.info, "extrapolation": record.as_dict()})

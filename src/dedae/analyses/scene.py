@@ -49,8 +49,7 @@ class Scene:
     curve_p_max: float
     curve_V_max: float
     curve_points: int
-    extrapolation: str = "none"  # none | richardson (numerics.extrapolation)
-    fine_grid: Grid | None = None  # richardson: the grid of 2N cells of the same map (analyses/extrapolation.py)
+    extrapolation: str = "none"  # none | richardson (numerics.extrapolation, analyses/extrapolation.py)
 
 
 def material_from(cfg: Mapping[str, Any]) -> Material:
@@ -63,11 +62,9 @@ def material_from(cfg: Mapping[str, Any]) -> Material:
     return Material.paper(k, jlim)
 
 
-def grid_from(cfg: Mapping[str, Any], refinement: int = 1) -> Grid:
-    """The grid of a resolved config; ``refinement`` times its cells on the same map (uniform cells in the map's
-    variable, so the refined grid holds every node of the unrefined one)."""
+def grid_from(cfg: Mapping[str, Any]) -> Grid:
     num = cfg["numerics"]
-    n = int(num["cells"]) * int(refinement)
+    n = int(num["cells"])
     if num["grid"] == "uniform":
         return Grid.uniform(n)
     return Grid.graded(n, float(num["grading"]))
@@ -100,5 +97,4 @@ def scene_from(config) -> Scene:
         curve_limit=cur["limit"], curve_p_max=float(cur["p_max"]), curve_V_max=float(cur["V_max"]),
         curve_points=int(cur["points"]),
         extrapolation=num["extrapolation"],
-        fine_grid=grid_from(cfg, 2) if num["extrapolation"] == "richardson" else None,
     )

@@ -6,6 +6,10 @@ the shooting baseline).
 * S2 (paper fig. 12): ramp phi = 0.5 t, Vc = 525, to shortly after its critical voltage (steepest growth: the
   fold is narrowly missed), t in [0, 0.25].
 * S3 (paper fig. 4): hyperelastic p-V curve at phi = 0.17 (continuation, no time).
+* S4 (paper fig. 7b): relaxation at phi = 0 with fixed air, Vc = 5000, p0 = 1.2, t in [0, 6]; snaps through at
+  t ~ 4.4108 (its space and time constants are the largest of S1, S2, S4: ``numerics.accuracy`` uses them).
+* S5 (paper fig. 12): ramp phi = t, Vc = 525, through its snap-through at phi ~ 0.1246, t in [0, 0.16]. Not used
+  to calibrate ``numerics.accuracy``: the scene its error model is verified on.
 """
 
 from __future__ import annotations
@@ -15,7 +19,7 @@ import time
 import numpy as np
 
 from dedae.analyses.scene import Scene, scene_from
-from dedae.analyses.transient import run_transient
+from dedae.analyses.run import run_scene
 from dedae.io.config import load_config
 
 S2_T_END = 0.25  # phi = 0.125: past the critical voltage phi ~ 0.109, before the slow slack ending
@@ -30,15 +34,21 @@ CONFIGS = {
     "S3": {"name": "S3", "analysis": "curve", "material": {"k": 1.0, "jlim": 270},
            "voltage": {"program": "constant", "phi": 0.17},
            "curve": {"limit": "short", "p_max": 2.5, "V_max": 150, "points": 400}},
+    "S4": {"name": "S4", "analysis": "transient", "material": {"k": 0.5, "jlim": 270},
+           "air": {"control": "fixed", "p0": 1.2, "chamber_volume": 5000},
+           "voltage": {"program": "constant", "phi": 0.0}, "time": {"t_end": 6.0, "outputs": 61}},
+    "S5": {"name": "S5", "analysis": "transient", "material": {"k": 0.5, "jlim": 270},
+           "air": {"control": "fixed", "p0": 1.9, "chamber_volume": 525},
+           "voltage": {"program": "ramp", "rate": 1.0}, "time": {"t_end": 0.16, "outputs": 81}},
 }
 #: outputs closer than this to a jump or the critical instant are left out of the V(t) error (V jumps there)
-AWAY = {"S1": 0.05, "S2": 0.01}
+AWAY = {"S1": 0.05, "S2": 0.01, "S4": 0.05, "S5": 0.005}
 
 
 def scene(name: str, cells: int | None = None, rtol: float | None = None, accuracy: float | None = None,
-          linear_solver: str | None = None, **time_kw) -> Scene:
+          linear_solver: str | None = None, extrapolation: str | None = None, **time_kw) -> Scene:
     """A bench scene through the user's path (config -> scene_from); atol = 1e-2 rtol unless accuracy picks."""
-    sets = []
+    sets = [] if extrapolation is None else [("numerics.extrapolation", extrapolation)]
     if cells is not None:
         sets.append(("numerics.cells", int(cells)))
     if rtol is not None:
@@ -62,7 +72,7 @@ def timed(fn):
 def measure(sc: Scene) -> dict:
     """Run a transient scene and extract what users read: V and pole stretch at the output times, the first
     snap-through (time, phi, jump in V) and, for ramps, the critical voltage; IDA statistics."""
-    res, wall, cpu = timed(lambda: run_transient(sc))
+    res, wall, cpu = timed(lambda: run_scene(sc))
     out_t = np.asarray(sc.outputs, dtype=float)
     keep = np.isin(np.round(res.t, 12), np.round(out_t, 12))
     t = res.t[keep]

@@ -15,7 +15,10 @@ Parts (each writes into the output folder; nothing is asserted about a time):
    ``work_precision_<scene>.png``; on S3's grid also fig. 5's seven volumes against N, with their observed order
    and error constant (``fig5_convergence.json``);
 3. scaling: cost per IDA step and per callback against N, IDA statistics, a cProfile split of the wall time;
-4. accuracy: ``numerics.accuracy`` asked against the error delivered, and the error-model constants.
+4. accuracy: ``numerics.accuracy`` asked against the error delivered (S1, S2 and S4, which calibrated its error
+   model, and S5, which did not), and the error-model constants;
+5. Richardson in N: S1 and S2 with ``numerics.extrapolation: richardson`` over N x rtol, their error constant
+   err N^4 and the time at equal error against the plain runs.
 ``summary.md`` collects the tables.
 """
 
@@ -215,6 +218,55 @@ def work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
     return rows
 
 
+def richardson_work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
+    """The scene with ``numerics.extrapolation: richardson`` (runs on N and 2N cells, fourth order in 1/N):
+    rows like :func:`work_precision`'s, ``cells`` the coarse grid, ``solver`` "richardson"."""
+    rows = []
+    for n in ladder:
+        for rtol in rtols:
+            m = measure(scene(name, n, rtol, extrapolation="richardson"))
+            e = errors(name, m, ref)
+            rows.append({"scene": name, "cells": n, "rtol": rtol, "solver": "richardson", "wall_s": m["wall_s"],
+                         "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"],
+                         "nevents": m["nevents"], **e, "status": m["status"]})
+            log(f"  {name} richardson N={n}/{2 * n} rtol={rtol:g}: {m['wall_s']:.2f} s, {m['steps']} steps, "
+                f"err_V {e['err_V']:.2e}")
+    return rows
+
+
+def time_at_error_level(rows, level: float) -> dict | None:
+    """The cheapest row whose error in V is at most ``level`` (None: no row reaches it)."""
+    ok = [r for r in rows if np.isfinite(r["err_V"]) and r["err_V"] <= level]
+    return min(ok, key=lambda r: r["wall_s"]) if ok else None
+
+
+def _richardson_lines(rows, rich_rows, levels=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7)) -> list[str]:
+    """The summary's comparison of the plain and the extrapolated runs: error constants and time at equal error."""
+    L = ["", "## Richardson in N (numerics.extrapolation: richardson)", "",
+         "Extrapolated V(t) error against the coarse grid N (runs on N and 2N), at each N's tightest rtol; "
+         f"C = err_V N^4 (model C_RICHARDSON = {_accuracy.C_RICHARDSON}).", "",
+         "| scene | N / 2N | rtol | err V | err V N^4 | err event | wall s |", "|---|---|---|---|---|---|---|"]
+    for sc in sorted({r["scene"] for r in rich_rows}):
+        for n in sorted({r["cells"] for r in rich_rows if r["scene"] == sc}):
+            r = min((r for r in rich_rows if r["scene"] == sc and r["cells"] == n), key=lambda r: r["rtol"])
+            L.append(f"| {sc} | {n} / {2 * n} | {r['rtol']:g} | {_fmt(r['err_V'])} | {r['err_V'] * n ** 4:.2f} | "
+                     f"{_fmt(r['err_event'])} | {r['wall_s']:.2f} |")
+    L += ["", "Time at equal error in V (the cheapest run of each ladder within the level; ratio = plain / "
+          "extrapolated):", "", "| scene | error level | plain: N, rtol, wall s | richardson: N/2N, rtol, wall s | "
+          "ratio |", "|---|---|---|---|---|"]
+    for sc in sorted({r["scene"] for r in rich_rows}):
+        for level in levels:
+            a = time_at_error_level([r for r in rows if r["scene"] == sc], level)
+            b = time_at_error_level([r for r in rich_rows if r["scene"] == sc], level)
+            if a is None and b is None:
+                continue
+            fa = f"{a['cells']}, {a['rtol']:g}, {a['wall_s']:.2f}" if a else "not reached"
+            fb = f"{b['cells']}/{2 * b['cells']}, {b['rtol']:g}, {b['wall_s']:.2f}" if b else "not reached"
+            ratio = f"{a['wall_s'] / b['wall_s']:.1f}x" if a and b else "-"
+            L.append(f"| {sc} | {level:g} | {fa} | {fb} | {ratio} |")
+    return L
+
+
 def solver_work_precision(ref, ns, rtols, log=print) -> list[dict]:
     """S1's work-precision for the band and dense linear solvers (sparse: the main ladder). scikit-sundae 1.2
     takes their Jacobian as an N x N array, and the gas-law row and column make the band full: O(N^2) memory and
@@ -411,8 +463,10 @@ def accuracy_check(name, ref, asks, log=print) -> list[dict]:
         sc = scene(name, accuracy=acc)
         m = measure(sc)
         e = errors(name, m, ref)
-        rows.append({"scene": name, "asked": acc, "cells": sc.grid.cells, "rtol": sc.rtol, "wall_s": m["wall_s"], **e})
-        log(f"  accuracy {name} {acc:g}: N={sc.grid.cells} rtol={sc.rtol:g} -> err_V {e['err_V']:.2e}")
+        rows.append({"scene": name, "asked": acc, "cells": sc.grid.cells, "rtol": sc.rtol, "wall_s": m["wall_s"],
+                     "extrapolation": sc.extrapolation, **e})
+        log(f"  accuracy {name} {acc:g}: N={sc.grid.cells} ({sc.extrapolation}) rtol={sc.rtol:g} -> "
+            f"err_V {e['err_V']:.2e}")
     return rows
 
 
@@ -430,20 +484,24 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         ladder_, rtols_, s3_ladder = [25, 50, 100], [1e-4, 1e-6], [25, 50]
         solver_ns, solver_rtols, scale_ns_, asks, prof = [25], [1e-4], [100, 200, 400], [], (50, 1e-5)
         fig5_ns = (60, 120, 240)
+        rich_ladder, rich_rtols, acc_scenes = [20, 40], [1e-4, 1e-6], ()
     else:
         ref_ns, ref_rtol = {"S1": (200, 400, 800), "S2": (200, 400, 800), "S3": (100, 200, 400)}, 1e-9
         ladder_, rtols_, s3_ladder = [25, 50, 100, 160, 200, 400, 800], [1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9], \
             [25, 50, 100, 200]
         solver_ns, solver_rtols = [25, 50, 100, 200, 400], [1e-3, 1e-6]
-        scale_ns_, asks, prof = [100, 200, 400, 800, 1600], [1e-3, 1e-4, 1e-5], (155, 1e-5)
+        scale_ns_, asks, prof = [100, 200, 400, 800, 1600], [1e-3, 1e-4, 1e-5, 1e-6], (155, 1e-5)
         fig5_ns = (100, 200, 400, 800)
+        rich_ladder, rich_rtols, acc_scenes = [20, 40, 80, 160], [1e-4, 1e-5, 1e-6, 1e-7, 1e-8], ("S4", "S5")
     ladder = list(ladder) if ladder else ladder_
     rtols = list(rtols) if rtols else rtols_
     scale_ns = list(scale_ns) if scale_ns else scale_ns_
     refs = {s: reference(s, ref_ns[s], ref_rtol, out if not quick else out / "quick", refresh, log) for s in scenes}
-    rows = []
+    rows, rich_rows = [], []
     for s in scenes:
         rows += work_precision(s, refs[s], s3_ladder if s == "S3" else ladder, rtols, log)
+        if s in ("S1", "S2"):
+            rich_rows += richardson_work_precision(s, refs[s], rich_ladder, rich_rtols, log)
     fig5 = fig5_convergence(fig5_ns, log) if "S3" in scenes else None
     if fig5 is not None:
         if asks and fig5["converged"] is not None:
@@ -458,6 +516,9 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     for s in ("S1", "S2"):
         if s in scenes and asks:
             acc_rows += accuracy_check(s, refs[s], asks, log)
+    for s in acc_scenes:  # a scene the error model was not calibrated on
+        if asks:
+            acc_rows += accuracy_check(s, reference(s, ref_ns["S1"], ref_rtol, out, refresh, log), asks, log)
     base_lines = []
     if baseline and ("S1" in scenes or "S3" in scenes):
         from dedae.bench import baseline as bench_baseline  # the paper's shooting method beside the DAE
@@ -473,8 +534,10 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     with open(out / "work_precision.csv", "w", newline="") as fh:
         wr = csv.DictWriter(fh, fieldnames=fields, extrasaction="ignore")
         wr.writeheader()
-        wr.writerows(rows + solver_rows)
+        wr.writerows(rows + rich_rows + solver_rows)
     text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start, slack, fig5)
+    if rich_rows:
+        text = text.rstrip("\n") + "\n" + "\n".join(_richardson_lines(rows, rich_rows)) + "\n"
     if base_lines:
         text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
     (out / "summary.md").write_text(text)
@@ -579,9 +642,11 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
     L += [f"| {k} | {100 * v:.1f} % |" for k, v in prof_row["shares"].items()]
     if acc_rows:
         L += ["", "## numerics.accuracy: asked against delivered", "",
-              "| scene | asked | N | rtol | wall s | err V | err pole | rel. err event | rel. err jump |",
-              "|---|---|---|---|---|---|---|---|---|"]
-        L += [f"| {r['scene']} | {r['asked']:g} | {r['cells']} | {r['rtol']:g} | {r['wall_s']:.2f} | {_fmt(r['err_V'])} | "
+              "S1, S2 and S4 (fig. 7b, Vc = 5000) calibrated the error model; S5 (fig. 12, K = 1) was not used.", "",
+              "| scene | asked | N | extrapolation | rtol | wall s | err V | err pole | rel. err event | rel. err jump |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+        L += [f"| {r['scene']} | {r['asked']:g} | {r['cells']} | {r.get('extrapolation', 'none')} | {r['rtol']:g} | "
+              f"{r['wall_s']:.2f} | {_fmt(r['err_V'])} | "
               f"{_fmt(r['err_pole'])} | {_fmt(r['err_event'])} | {_fmt(r['err_jump'])} |" for r in acc_rows]
     L += ["", f"Total bench wall time: {total:.1f} s ({'quick' if quick else 'full'}); the machine's load shows in "
           "every wall time, the ratios within one run are the comparable numbers."]

@@ -24,10 +24,19 @@ STATIC_GRADING = 3.0
 @dataclass(frozen=True)
 class Grid:
     nodes: np.ndarray  # X_0 = 0 < ... < X_N = 1
+    #: the map's pole refinement g (0: uniform) when the nodes are X(s) of uniform s; None for nodes by hand
+    grading: float | None = None
 
     @classmethod
     def uniform(cls, cells: int) -> "Grid":
-        return cls(np.linspace(0.0, 1.0, cells + 1))
+        return cls(np.linspace(0.0, 1.0, cells + 1), 0.0)
+
+    def refined(self, factor: int) -> "Grid":
+        """``factor`` times the cells on the same map: every node of this grid is a node of the refined one, and
+        the error expansion in h = 1/N is the same (Richardson's extrapolation, docs/numerics.md)."""
+        if self.grading is None:
+            raise ValueError("a grid of nodes given by hand has no map to refine")
+        return Grid.graded(self.cells * int(factor), self.grading)
 
     @classmethod
     def graded(cls, cells: int, grading: float = GRADING) -> "Grid":
@@ -35,10 +44,10 @@ class Grid:
         X(s) = (exp(g s) - 1) / (exp(g) - 1). A smooth map keeps the scheme second order."""
         s = np.linspace(0.0, 1.0, cells + 1)
         if grading <= 1e-12:
-            return cls(s)
+            return cls(s, 0.0)
         X = np.expm1(grading * s) / np.expm1(grading)
         X[0], X[-1] = 0.0, 1.0
-        return cls(X)
+        return cls(X, float(grading))
 
     @property
     def cells(self) -> int:

@@ -260,10 +260,10 @@ def test_accuracy_maps_monotonically():
                 assert b.cells >= a.cells
         assert picks[-1].cost > picks[0].cost and picks[-1].rtol < picks[0].rtol
     # loose requests run once on N cells; tight ones of a viscoelastic run extrapolate from N and 2N cells
-    # (fourth order), which the cost model prefers from 5e-5 down (docs/numerics.md, Richardson)
+    # (fourth order), which the cost model prefers from 1e-4 down (docs/numerics.md, Richardson)
     assert accuracy_settings(1e-3).extrapolation == "none"
     tight = accuracy_settings(1e-6)
-    assert tight.extrapolation == "richardson" and tight.cells < accuracy_settings(1e-4).cells
+    assert tight.extrapolation == "richardson" and tight.cells < accuracy_settings(1e-4, dashpots=False).cells
     assert accuracy_settings(1e-6, dashpots=False).extrapolation == "none"
     assert accuracy_settings(1e-6, "curve").extrapolation == "none"
 
@@ -317,10 +317,13 @@ def test_grading_null_resolves_by_analysis_and_an_explicit_value_wins():
 
 
 def test_accuracy_of_a_curve_uses_the_curves_error_model():
-    """A curve has no time error and its localised pole states a larger constant: more cells than a run in
-    time for the same request, and still monotone."""
-    from dedae.io.accuracy import accuracy_settings
+    """A curve has no time error: its whole budget goes to the curves' grid, N = ceil(sqrt(C_CURVE / accuracy)),
+    not the time runs' split and constant, and it is never extrapolated."""
+    from dedae.io.accuracy import C_CURVE, accuracy_settings
 
     for acc in (1e-3, 1e-4, 1e-5):
         cfg = load_config({"analysis": "curve", "numerics": {"accuracy": acc}})
-        assert cfg.get("numerics.cells") == accuracy_settings(acc, "curve").cells > accuracy_settings(acc).cells
+        picked = accuracy_settings(acc, "curve")
+        assert cfg.get("numerics.cells") == picked.cells == math.ceil(math.sqrt(C_CURVE / acc))
+        assert picked.cells != accuracy_settings(acc, dashpots=False).cells
+        assert cfg.get("numerics.extrapolation") == "none"
