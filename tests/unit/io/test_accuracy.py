@@ -7,13 +7,18 @@ from dedae.bench.work_precision import reference
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["S1", "S2"])
-def test_accuracy_1e3_is_delivered_in_V(name):
-    ref = reference(name, ns=(100, 200, 400), rtol=1e-8, outdir=None, log=lambda s: None)
-    m = scenes.measure(scenes.scene(name, accuracy=1e-3))
+@pytest.mark.parametrize("name", ["S1", "S2", "S4", "S5"])
+@pytest.mark.parametrize("accuracy", [1e-3, 1e-5])
+def test_accuracy_is_delivered_in_V(name, accuracy):
+    """Asked 1e-3 (one grid) and 1e-5 (Richardson from 40/80 cells), the error in V is within the request on the
+    scenes the error model was calibrated on (S1, S2, S4) and on S5, which it was not (docs/numerics.md)."""
+    ref = reference(name, ns=(100, 200, 400), rtol=1e-9, outdir=None, log=lambda s: None)
+    sc = scenes.scene(name, accuracy=accuracy)
+    assert sc.extrapolation == ("richardson" if accuracy < 1e-4 else "none")
+    m = scenes.measure(sc)
     assert m["status"] == "complete"
     err = scenes.errors(name, m, ref)
-    assert err["err_V"] <= 1e-3
+    assert err["err_V"] <= accuracy
 
 
 def test_accuracy_1e3_is_delivered_on_fig5_volumes():
