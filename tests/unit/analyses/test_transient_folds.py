@@ -89,6 +89,20 @@ def test_fig07_vc5000_one_snap_at_the_fold_converging_with_the_grid():
     assert rich[2] == pytest.approx(FIG7_V_AFTER, abs=3e-3)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("cells,rtol", [(40, 1e-6), (40, 1e-7), (80, 1e-6)])
+def test_fig07_vc5000_extrapolated_from_40_cells_is_within_the_references(cells, rtol):
+    """numerics.extrapolation: richardson from N and 2N cells (docs/numerics.md, Richardson): one snap-through on
+    both grids, its time within 1e-4 of the references' and V after within 1e-3 from 40 cells on (one grid of 40
+    cells: t = 4.41200)."""
+    res = _run("fig07_relax_fixed_vc5000", cells, rtol, numerics={"extrapolation": "richardson"})
+    assert res.info["extrapolation"]["events_matched"]
+    (snap,) = _snaps(res)
+    assert snap.t == pytest.approx(FIG7_FOLD_T, abs=1e-4)
+    assert snap.data["V_before"] == pytest.approx(FIG7_V_BEFORE, abs=1e-3)
+    assert snap.data["V_after"] == pytest.approx(FIG7_V_AFTER, abs=1e-3)
+
+
 @pytest.mark.hard
 @pytest.mark.parametrize("cells,rtol", [(200, 1e-5), (200, 1e-6), (400, 1e-6)])
 def test_fig07_vc5000_fine_grids_one_snap_within_the_references(cells, rtol):
