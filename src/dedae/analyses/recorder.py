@@ -67,6 +67,7 @@ class Recorder:
         self.info: dict = {}
         self.warm = IndicatorWarmStart()  # stored states follow the trajectory: warm-start their indicator
         self.event_warm: IndicatorWarmStart | None = None  # the event function's, for the statistics
+        self.linear_solver = scene.linear_solver  # the one IDA used (numerics.linear_solver auto resolves per size)
 
     def store(self, t, q, z1, z2, p, phi) -> int:
         """Store the state (q, dashpots, p) at t and voltage phi; returns its index."""
@@ -146,6 +147,6 @@ class Recorder:
             extra = {"event_evals": self.event_warm.fast + self.event_warm.exact,
                      "indicator_exact": self.event_warm.exact}
         stats = SolverStats(self.steps, self.nfev + self.seg_nfev, self.njev + self.seg_njev,
-                            time.perf_counter() - self.t0, sc.linear_solver, extra)
+                            time.perf_counter() - self.t0, self.linear_solver, extra)
         return Result(sc.name, sc.analysis, status, sc.grid.nodes.copy(), np.array(self.t), scalars, nodes, cells,
                       branches, tuple(self.events), curve, critical, stats, dict(self.info))

@@ -168,6 +168,7 @@ class TransientRun:
             return self.end("interrupted")
         segment = Segment(dae, EventFunction(dae, self.settings), self.scene.rtol, self.scene.atol,
                           self.scene.linear_solver, s.t, y0, yp0, self.scene.t_end, self.voltage.breakpoints())
+        self.rec.linear_solver = segment.linear_solver
         if not segment.step_growth:
             self.rec.info["ida_step_growth"] = "IDA's defaults (the step-growth rule could not be set)"
         try:

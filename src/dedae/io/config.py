@@ -48,7 +48,7 @@ DEFAULTS: dict[str, Any] = {
         "atol": 1e-8,
         "grid": "graded",
         "grading": None,  # null: by analysis (_resolve_grading)
-        "linear_solver": "sparse",
+        "linear_solver": "auto",
         "accuracy": None,
         "extrapolation": "none",
         "max_steps": 200000,
@@ -581,8 +581,9 @@ SCHEMA: dict[str, Key] = {
                             "pole refinement g of the graded grid: the edge cell is e^g times the pole cell "
                             f"(null: {STATIC_GRADING:g} for analysis: curve, whose localised pole states need it, "
                             f"{GRADING:g} for runs in time; resolved when the config is loaded)"),
-    "numerics.linear_solver": Key(choice("sparse", "dense", "band"), "-",
-                                  "IDA's linear solver: sparse (SuperLU_MT, O(N) memory), dense or band"),
+    "numerics.linear_solver": Key(choice("auto", "sparse", "dense", "band"), "-",
+                                  "IDA's linear solver: sparse (SuperLU_MT, O(N) memory), dense or band; auto: "
+                                  "dense up to 330 states (80 cells of one branch), sparse above"),
     "numerics.accuracy": Key(num(0, 0.1, lo_open=True, hi_open=True, allowed="a number in (0, 0.1)",
                                  nullable=True), NONE,
                              "a requested relative error in V: picks numerics.cells, rtol and atol where those "

@@ -144,6 +144,7 @@ class BalloonDAE:
         self.eta = np.array([b.viscosity for b in mat.branches])[:, None]
         self._rate_factor = 1.0 / (3.0 * self.eta[:, 0])  # d zeta/dt = (s_i - s_j / 2) / (3 eta) (paper 2.12-2.14)
         self._build_pattern()
+        self._dense_index = None  # flat positions of the CSC values in a dense array (jacobian_dense)
 
     # ------------------------------------------------------------------ state helpers
     def split(self, y):
@@ -261,6 +262,19 @@ class BalloonDAE:
             data[:] = 0.0
         self._fill(t, y, cj, data, self._map)
         return data
+
+    def jacobian_dense(self, t, y, cj, out: np.ndarray) -> None:
+        """The Jacobian into the dense (size, size) array ``out``: the CSC values scattered through a flat index
+        fixed with the pattern (no sparse matrix built per evaluation)."""
+        if self._dense_index is None:
+            pat = self.sparsity
+            rows = pat.indices.astype(np.int64)
+            cols = np.repeat(np.arange(pat.shape[1], dtype=np.int64), np.diff(pat.indptr))
+            self._dense_index = rows * pat.shape[1] + cols
+            self._dense_data = np.zeros(self.nnz)
+        self.jacobian_csc(t, y, cj, self._dense_data)
+        out.fill(0.0)
+        np.put(out, self._dense_index, self._dense_data)
 
     def jacobian_matrix(self, t, y, cj) -> sp.csc_matrix:
         J = self.sparsity.copy()

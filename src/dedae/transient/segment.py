@@ -102,10 +102,26 @@ class Step:
         return self.status == 2
 
 
+#: ``numerics.linear_solver: auto``: SUNDIALS' dense LU up to this many states (80 cells of one branch under fixed
+#: air), SuperLU_MT above. SuperLU_MT's set-up costs about 9 ms per Jacobian whatever the size, dense LU grows as
+#: n^3: S1 at rtol 1e-6 took 0.45 s dense against 1.10 s sparse at 40 cells (161 states), 0.74 against 1.15 at
+#: 80, 0.70-0.97 against 1.05-1.09 at 100 (one load to the next), 1.35 against 1.09 s at 140 and 1.73 against
+#: 1.13 s at 160 (fastest of 3, load average 2-3, cpu time alike; docs/numerics.md, Speed)
+DENSE_MAX_STATES = 330
+
+
+def linear_solver_for(choice: str, dae: BalloonDAE) -> str:
+    """The linear solver a segment uses: ``choice``, or for ``auto`` dense up to DENSE_MAX_STATES states."""
+    if choice != "auto":
+        return choice
+    return "dense" if dae.layout.size <= DENSE_MAX_STATES else "sparse"
+
+
 def make_ida(dae: BalloonDAE, eventsfn, rtol: float, atol: float, linear_solver: str):
     """The IDA solver of a segment, with the DAE's analytic Jacobian for the chosen linear solver."""
     import sksundae as sun
 
+    linear_solver = linear_solver_for(linear_solver, dae)
     common = dict(algebraic_idx=dae.layout.algebraic, rtol=rtol, atol=dae.absolute_tolerances(rtol, atol), eventsfn=eventsfn,
                   num_events=N_EVENTS, max_num_steps=100000)
     if linear_solver == "sparse":
@@ -117,7 +133,7 @@ def make_ida(dae: BalloonDAE, eventsfn, rtol: float, atol: float, linear_solver:
             return sun.ida.IDA(dae.residual, linsolver="sparse", sparsity=dae.sparsity, jacfn=jacfn, **common)
 
     def dense_jac(tt, yy, yyp, res, cj, JJ):
-        JJ[:, :] = dae.jacobian_matrix(tt, yy, cj).toarray()
+        dae.jacobian_dense(tt, yy, cj, JJ)
 
     if linear_solver == "band":
         return sun.ida.IDA(dae.residual, linsolver="band", lband=dae.lband, uband=dae.uband, jacfn=dense_jac, **common)
@@ -135,7 +151,8 @@ class Segment:
         self.events = events
         self.t_end = t_end
         self.breakpoints = sorted(b for b in breakpoints if 0 < b < t_end)
-        self.solver = make_ida(dae, events, rtol, atol, linear_solver)
+        self.linear_solver = linear_solver_for(linear_solver, dae)
+        self.solver = make_ida(dae, events, rtol, atol, self.linear_solver)
         self.solver.init_step(t0, y0, yp0)
         self.step_growth = apply_step_growth(self.solver)
         self.t = t0

@@ -49,6 +49,27 @@ def test_dae_jacobian_matches_finite_differences():
     assert not np.any((np.abs(fd) > 1e-9 * np.max(np.abs(J))) & ~pattern)
 
 
+def test_dense_jacobian_is_the_sparse_one_and_auto_picks_the_solver_by_size():
+    """The dense Jacobian (numerics.linear_solver dense, and auto below DENSE_MAX_STATES) holds the same values
+    as the CSC one; auto is dense for a small system, sparse for a large one."""
+    from dedae.transient.segment import DENSE_MAX_STATES, linear_solver_for
+
+    mat = Material(k=0.3, jlim=270.0, branches=(Branch(0.4, 200.0, 1.0), Branch(0.3, 270.0, 5.0)))
+    grid = Grid.graded(10)
+    mem = Membrane(grid, mat)
+    q = inflate(Membrane(grid, mat.short_time()), 1.5).q
+    dae = BalloonDAE(mem, FixedAir.through(1.5, mem.volume(q), 300.0), VoltageProgram("ramp", rate=1.0))
+    z = 0.05 * np.random.default_rng(4).standard_normal((2, 2, grid.cells))
+    y = dae.pack(q, z[0], z[1])
+    dense = np.full((len(y), len(y)), np.nan)  # every entry written, zeros included
+    dae.jacobian_dense(0.2, y, 1.7, dense)
+    assert np.array_equal(dense, dae.jacobian_matrix(0.2, y, 1.7).toarray())
+    assert linear_solver_for("auto", dae) == "dense" and linear_solver_for("sparse", dae) == "sparse"
+    big = BalloonDAE(Membrane(Grid.graded(DENSE_MAX_STATES // 4 + 1), Material.paper(0.5, 270.0)),
+                     FixedAir.through(1.5, 1.0, 300.0), VoltageProgram("ramp", rate=1.0))
+    assert big.layout.size > DENSE_MAX_STATES and linear_solver_for("auto", big) == "sparse"
+
+
 def test_lyapunov_potential_never_increases_and_gas_law_holds():
     """Fixed phi, fixed air: G = membrane + battery + gas can only decrease, also across a jump."""
     res = run_transient(_scene())

@@ -29,7 +29,7 @@ def test_interface_keys_have_documented_defaults(tmp_path):
         "analysis": "transient", "curve.limit": "short", "time.t_end": 10, "time.outputs": 200,
         "numerics.cells": 100, "numerics.rtol": 1e-6, "numerics.atol": 1e-8, "events.snap_through": "jump",
         "events.hoop_compression": "record", "events.breakdown_field": None,
-        "numerics.grid": "graded", "numerics.grading": 1.5, "numerics.linear_solver": "sparse",
+        "numerics.grid": "graded", "numerics.grading": 1.5, "numerics.linear_solver": "auto",
         "numerics.accuracy": None, "numerics.max_steps": 200000, "air.adiabatic_exponent": 1.0,
         "voltage.phi_end": None, "curve.p_max": 2.5, "curve.V_max": 150, "curve.points": 400,
         "events.gent_lock": "stop", "events.gent_lock_fraction": 0.98, "events.runaway_V": 1000,
