@@ -1,8 +1,11 @@
 """The paper's method, independently: shooting from the pole along X (paper section 2, eqs. 2.1-2.19).
 
 An independent cross-check of the finite-difference membrane (membrane.py); only the constitutive law
-(material.response, material.dashpot_rates; Springs restates material.gent for speed, tested against it)
-is shared.
+(material.gent_point in the compiled shots, material.response and material.dashpot_rates for the dashpot
+rates; Springs restates the law in numpy for the fields along X, tested against it) is shared.
+
+The shots are compiled (shooting_kernels: numba, DOP853 with scipy's step control, the l1 Newton, the spline
+of the dashpot field, the pole series); the Newton on (lam, p) and the time stepping are Python.
 
 State along X, per trajectory: (x, z, theta, T, V) with the meridional force T = X sigma1 / l1
 (= sigma1 h x with h = 1 / (l1 l2): the force per radian of the parallel circle, the bracket of the paper's
@@ -35,7 +38,7 @@ unknowns are the pole stretch lam and, depending on the load, the pressure p:
 * fixed air: (lam, p) from x(1) = 1 and (p + p_atm)(V + Vc)^kappa = C (paper 2.19);
 * volume control: (lam, p) from x(1) = 1 and V = V*.
 Each Newton iteration integrates the base trajectory and one perturbed trajectory per unknown *together*
-(one solve_ivp call, shared adaptive steps), so the finite-difference Jacobian is free of step-selection
+(one compiled shot, shared adaptive steps), so the finite-difference Jacobian is free of step-selection
 noise (internal numerical differentiation).
 
 Time (the paper's approach, after eq. 2.18): the dashpot log-stretches zeta = ln xi live on M nodes in X,
@@ -50,13 +53,12 @@ from __future__ import annotations
 
 import math
 import time as _time
-from bisect import bisect_right
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
+from dedae.bench import shooting_kernels as kern
 from dedae.discrete.grid import Grid
 from dedae.model.loading import FixedAir
 from dedae.model.material import Material, dashpot_rates, response
@@ -72,7 +74,9 @@ class DashpotField:
     """zeta_1(X), zeta_2(X) per branch: a cubic spline through node values, even at the pole.
 
     ``nodes`` (M,) from 0 to 1; ``zeta1``, ``zeta2`` (n_branches, M). Zero slope at X = 0 (the field is a
-    function of X^2 by symmetry), not-a-knot at X = 1."""
+    function of X^2 by symmetry), not-a-knot at X = 1. The spline's coefficients are linear in the node values:
+    scipy's CubicSpline of the identity on these nodes is computed once per node set (``spline_basis``) and a
+    field's coefficients are that basis applied to its values."""
 
     def __init__(self, nodes, zeta1, zeta2):
         self.nodes = np.asarray(nodes, dtype=float)
@@ -81,11 +85,10 @@ class DashpotField:
         self.nb = z1.shape[0]
         self.zeta1, self.zeta2 = z1, z2
         vals = np.concatenate([z1, z2]).T  # (M, 2 nb)
-        sp = CubicSpline(self.nodes, vals, axis=0, bc_type=((1, np.zeros(2 * self.nb)), "not-a-knot"))
-        self._c = sp.c  # (4, M-1, 2 nb)
-        self._x = sp.x
-        self._xl = list(sp.x)
-        self._cl = sp.c.tolist()
+        basis = spline_basis(self.nodes)  # (4, M - 1, M)
+        self.coef = np.ascontiguousarray(basis @ vals)  # (4, M - 1, 2 nb): the power basis per interval
+        self.knots = self.nodes
+        self.is_zero = self.nb == 0 or not (np.any(z1) or np.any(z2))
 
     @classmethod
     def zero(cls, material: Material):
@@ -93,28 +96,50 @@ class DashpotField:
         z = np.zeros((material.n_branches, len(nodes)))
         return cls(nodes, z, z)
 
-    def at_scalar(self, X: float):
-        """(zeta1, zeta2) at one point as Python lists (the shooting's hot path)."""
-        i = min(max(bisect_right(self._xl, X) - 1, 0), len(self._xl) - 2)
-        d = X - self._xl[i]
-        c0, c1, c2, c3 = self._cl[0][i], self._cl[1][i], self._cl[2][i], self._cl[3][i]
-        v = [((c0[j] * d + c1[j]) * d + c2[j]) * d + c3[j] for j in range(2 * self.nb)]
-        return v[: self.nb], v[self.nb:]
-
     def at(self, X):
         """(zeta1, zeta2) at scalar or array X: each of shape (nb,) or (nb, len(X))."""
-        if np.ndim(X) == 0:  # the shooting's hot path: one point
-            i = min(max(bisect_right(self._xl, X) - 1, 0), len(self._xl) - 2)
-            d = X - self._xl[i]
-            c = self._c[:, i, :]
-            v = ((c[0] * d + c[1]) * d + c[2]) * d + c[3]
-            return v[: self.nb], v[self.nb:]
         Xa = np.atleast_1d(np.asarray(X, dtype=float))
-        i = np.clip(np.searchsorted(self._x, Xa, side="right") - 1, 0, len(self._x) - 2)
-        d = (Xa - self._x[i])[:, None]
-        c = self._c[:, i, :]
+        i = np.clip(np.searchsorted(self.knots, Xa, side="right") - 1, 0, len(self.knots) - 2)
+        d = (Xa - self.knots[i])[:, None]
+        c = self.coef[:, i, :]
         v = ((c[0] * d + c[1]) * d + c[2]) * d + c[3]  # (n, 2 nb)
+        if np.ndim(X) == 0:
+            return v[0, : self.nb], v[0, self.nb:]
         return v[:, : self.nb].T, v[:, self.nb:].T
+
+
+_BASES: dict = {}
+
+
+def spline_basis(nodes: np.ndarray) -> np.ndarray:
+    """(4, M - 1, M): the coefficients of the even-at-the-pole, not-a-knot cubic spline through each unit vector
+    of the M nodes (a field's spline is this basis applied to its node values; cached per node set)."""
+    key = nodes.tobytes()
+    if key not in _BASES:
+        M = len(nodes)
+        sp = CubicSpline(nodes, np.eye(M), axis=0, bc_type=((1, np.zeros(M)), "not-a-knot"))
+        _BASES[key] = np.ascontiguousarray(sp.c)
+    return _BASES[key]
+
+
+class DenseShot:
+    """The dense output of one compiled shot (scipy's DOP853 interpolant per step, shooting_kernels.dense_at):
+    called at X (scalar or array) it returns the stacked state, (5 K,) or (5 K, len(X)), as OdeSolution does."""
+
+    def __init__(self, ts, y_old, F):
+        self.ts, self.y_old, self.F = ts, y_old, F
+
+    def __call__(self, X):
+        Xa = np.atleast_1d(np.asarray(X, dtype=float))
+        n_steps = len(self.y_old)
+        i = np.clip(np.searchsorted(self.ts, Xa, side="left") - 1, 0, n_steps - 1)
+        x = ((Xa - self.ts[i]) / (self.ts[i + 1] - self.ts[i]))[:, None]
+        y = np.zeros((len(Xa), self.y_old.shape[1]))
+        for r, f in enumerate(self.F[i].transpose(1, 0, 2)[::-1]):  # Horner in x and 1 - x, as Dop853DenseOutput
+            y += f
+            y *= x if r % 2 == 0 else 1.0 - x
+        y += self.y_old[i]
+        return y[0] if np.ndim(X) == 0 else y.T
 
 
 # ====================================================================== constitutive law at points
@@ -123,7 +148,7 @@ class Springs:
 
     The same law as material.gent / material.response (paper 2.8, 2.10, 2.11), written in squared stretches
     with every spring in one set of array operations: a shooting right-hand side evaluates it for a handful
-    of points thousands of times, where per-call overhead, not arithmetic, is the cost. tests/test_shooting.py
+    of points thousands of times, where per-call overhead, not arithmetic, is the cost. tests/unit/bench/test_shooting.py
     checks it against material.response."""
 
     def __init__(self, material: Material):
@@ -132,6 +157,7 @@ class Springs:
         jl = ([material.jlim] if material.k > 0 else []) + [b.jlim for b in material.branches]
         self.mu = np.array(mus)[:, None]
         self.jlim = np.array(jl)[:, None]
+        self.mu_flat, self.jlim_flat = np.ascontiguousarray(mus, dtype=float), np.ascontiguousarray(jl, dtype=float)
         self.eq = 1 if material.k > 0 else 0  # springs before the branches
 
     def ratios(self, z1, z2):
@@ -191,13 +217,13 @@ def invert_l1(springs: Springs, w, l2, r1, r2, phi, guess, tol=1e-13, max_iter=5
 # ====================================================================== one shot
 @dataclass(frozen=True)
 class Shot:
-    """The end of the trajectories of one solve_ivp call (arrays over the stacked trajectories)."""
+    """The end of the trajectories of one shot (arrays over the stacked trajectories)."""
 
     x1: np.ndarray  # x(1)
     z1: np.ndarray  # z(1) - z(0): minus the pole height
     V: np.ndarray  # enclosed volume
     nfev: int
-    sol: object  # scipy OdeSolution (dense output) or None
+    sol: object  # DenseShot (dense output) or None
     h: np.ndarray | None = None  # the parameter perturbations of the stacked trajectories (set by Newton)
 
 
@@ -205,14 +231,13 @@ class Shooter:
     """Integrates the shape equations (module docstring) from the pole for given (lam, p) pairs."""
 
     def __init__(self, material: Material, phi: float = 0.0, field: DashpotField | None = None,
-                 rtol: float = 1e-8, method: str = "DOP853"):
+                 rtol: float = 1e-8):
         self.material = material
         self.springs = Springs(material)
         self.phi = float(phi)
         self.field = field if field is not None else DashpotField.zero(material)
         self.rtol = float(rtol)
         self.atol = 1e-3 * self.rtol
-        self.method = method
         self.eps = min(1e-3, 0.1 * np.sqrt(self.rtol))
         self.nfev = 0  # right-hand-side evaluations (each a vector over the stacked trajectories)
         self.shots = 0
@@ -224,130 +249,69 @@ class Shooter:
         return self.springs.ratios(*self.field.at(X))
 
     def pole_start(self, lam, p):
-        """State at X = eps from the pole series (module docstring)."""
-        lam = np.asarray(lam, dtype=float)
-        p = np.asarray(p, dtype=float)
-        r1, r2 = self._ratios(0.0)
-        S1, S2, _ = self.springs.stress(lam, lam, r1, r2, self.phi)
-        a = p * lam ** 3 / (S1 + S2)
-        e = self.eps
-        return np.stack([lam * e, -0.5 * lam * a * e * e, a * e, e * S1 / lam,
-                         0.25 * np.pi * lam ** 3 * a * e ** 4])
+        """State (5, K) at X = eps from the pole series (module docstring; shooting_kernels.pole_start)."""
+        lam = np.ascontiguousarray(np.atleast_1d(lam), dtype=float)
+        p = np.ascontiguousarray(np.atleast_1d(p), dtype=float) * np.ones_like(lam)
+        n_spr = len(self.springs.mu_flat)
+        y0 = kern.pole_start(lam, p, self.eps, *self._kernel_args(), np.empty(n_spr), np.empty(n_spr),
+                             np.empty(max(self.field.coef.shape[2], 1)))
+        return y0.reshape(5, len(lam))
+
+    def _kernel_args(self):
+        """The springs and the dashpot spline as the compiled kernels read them (shooting_kernels)."""
+        field = self.field
+        return (self.springs.mu_flat, self.springs.jlim_flat, self.springs.eq, field.knots, field.coef,
+                field.is_zero, self.phi * self.phi)
+
+    def _l1_tol(self):
+        return min(1e-10, max(1e-14, 1e-4 * self.rtol))
 
     def rhs_factory(self, p):
-        """The right-hand side for K stacked trajectories, in plain Python floats.
+        """The right-hand side for K stacked trajectories (the compiled shooting_kernels.shape_rhs, the law of
+        ``Springs.stress``; tests/unit/bench/test_shooting.py checks it against Springs and invert_l1).
 
-        A shot needs the right-hand side a few hundred times for a handful of trajectories; numpy's per-call
-        overhead on such tiny vectors costs ~10x the arithmetic, so the hot path (the l1 inversion and the
-        shape equations) loops over the trajectories with scalars. It is the law of ``Springs.stress``
-        (tests/test_shooting.py checks the two against each other and Springs against material.response)."""
+        Each factory keeps its own secant history of l1 (a predictor for the Newton), as a shot does."""
+        p = np.ascontiguousarray(p, dtype=float).ravel()
         K = len(p)
-        ps = [float(v) for v in p]
-        phi2 = self.phi * self.phi
-        tol = min(1e-10, max(1e-14, 1e-4 * self.rtol))
-        mus = [float(v) for v in self.springs.mu[:, 0]]
-        jls = [float(v) for v in self.springs.jlim[:, 0]]
-        n_eq = self.springs.eq
-        nb = self.material.n_branches
-        field = self.field
-        zero_field = nb == 0 or (not np.any(field.zeta1) and not np.any(field.zeta2))
-        ones = [(mus[i], jls[i], 1.0, 1.0) for i in range(len(mus))]
-        # per trajectory, the last two inversions (X, l1): a secant predictor saves a Newton iteration
-        hist = [[] for _ in range(K)]
-        pi = math.pi
+        args = self._kernel_args()
+        tol = self._l1_tol()
+        hist, nhist = np.zeros((K, 2, 2)), np.zeros(K, dtype=np.int64)
+        n_spr = len(args[0])
+        r1, r2, zv = np.empty(n_spr), np.empty(n_spr), np.empty(max(args[4].shape[2], 1))
 
         def rhs(X, y):
-            if zero_field:
-                springs = ones
-            else:
-                z1, z2 = field.at_scalar(X)
-                springs = ones[:n_eq] + [(mus[n_eq + b], jls[n_eq + b], math.exp(-2.0 * z1[b]),
-                                          math.exp(-2.0 * z2[b])) for b in range(nb)]
-            out = [0.0] * (5 * K)
-            for k in range(K):
-                x, th, T = y[k], y[2 * K + k], y[3 * K + k]
-                l2 = x / X
-                if not (l2 > 0.0 and T > 0.0):
-                    raise ShootingFailure("slack or folded-back trajectory (T <= 0 or x <= 0)")
-                w = T / X
-                h = hist[k]
-                if len(h) == 2 and abs(h[1][0] - h[0][0]) > 1e-3 * abs(X - h[1][0]):
-                    (xa, la), (xb, lb) = h
-                    l1 = lb + (lb - la) * ((X - xb) / (xb - xa))
-                    if abs(l1 - lb) > 0.2 * lb:
-                        l1 = lb
-                elif h:
-                    l1 = h[-1][1]
-                else:
-                    l1 = l2
-                q2 = l2 * l2
-                good = None
-                for _it in range(60):
-                    q1 = l1 * l1
-                    S1 = S2 = H11 = 0.0
-                    locked = False
-                    for mu, jl, r1, r2 in springs:  # Gent springs (paper 2.10, 2.11)
-                        a1, a2 = q1 * r1, q2 * r2
-                        c = 1.0 / (a1 * a2)
-                        g = 1.0 - (a1 + a2 + c - 3.0) / jl
-                        if g <= 0.0:
-                            locked = True
-                            break
-                        m = mu / g
-                        d1 = a1 - c
-                        S1 += m * d1
-                        S2 += m * (a2 - c)
-                        H11 += 2.0 * m * (a1 + c + d1 * d1 / (jl * g))
-                    if locked:  # past the Gent lock: back towards the last admissible iterate
-                        l1 = 0.8 * l1 if good is None else 0.5 * (l1 + good)
-                        continue
-                    el = phi2 * q1 * q2
-                    S1 -= el
-                    S2 -= el
-                    fp = (H11 - 2.0 * el - S1) / q1
-                    if not fp > 0.0:
-                        raise ShootingFailure("sigma1/l1 not increasing in l1 (loss of ellipticity)")
-                    step = (w - S1 / l1) / fp
-                    cap = 0.2 * l1
-                    step = cap if step > cap else (-cap if step < -cap else step)
-                    if abs(step) < tol * l1:
-                        break
-                    good = l1
-                    l1 += step
-                else:
-                    raise ShootingFailure("no l1 for the meridional force")
-                if not h or X != h[-1][0]:
-                    h.append((X, l1))
-                    if len(h) > 2:
-                        del h[0]
-                c, s = math.cos(th), math.sin(th)
-                out[k] = l1 * c
-                out[K + k] = -l1 * s
-                out[2 * K + k] = (ps[k] * x * l1 - S2 * s / l2) / T
-                out[3 * K + k] = S2 * c / l2
-                out[4 * K + k] = pi * x * x * l1 * s
+            out = np.empty(5 * K)
+            status = kern.shape_rhs(float(X), np.ascontiguousarray(y, dtype=float), p, args[0], args[1], args[2],
+                                    args[3], args[4], args[5], args[6], tol, hist, nhist, r1, r2, zv, out)
+            if status != kern.OK:
+                raise ShootingFailure(kern.MESSAGES[status])
             self.nfev += 1
-            return np.array(out)
+            return out
 
         return rhs
 
     def shoot(self, lam, p, dense: bool = False) -> Shot:
-        """Integrate the stacked trajectories (lam_k, p_k) from X = eps to 1."""
+        """Integrate the stacked trajectories (lam_k, p_k) from X = eps to 1 (one compiled DOP853 run,
+        shooting_kernels.shoot_dop853)."""
         lam = np.atleast_1d(np.asarray(lam, dtype=float))
-        p = np.atleast_1d(np.asarray(p, dtype=float)) * np.ones_like(lam)
-        y0 = self.pole_start(lam, p).ravel()
-        rhs = self.rhs_factory(p)
+        p = np.ascontiguousarray(np.atleast_1d(np.asarray(p, dtype=float)) * np.ones_like(lam))
         self.shots += 1
-        try:
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                sol = solve_ivp(rhs, (self.eps, 1.0), y0, method=self.method, rtol=self.rtol, atol=self.atol,
-                                dense_output=dense)
-        except (ShootingFailure, FloatingPointError, ValueError) as exc:
-            raise ShootingFailure(str(exc)) from exc
-        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
-            raise ShootingFailure(f"integration failed: {sol.message}")
-        yend = sol.y[:, -1].reshape(5, len(lam))
-        return Shot(yend[0], yend[1], yend[4], sol.nfev, sol.sol if dense else None)
+        status, y, nfev, steps, ts, y_old, F = kern.shoot_dop853(
+            lam, p, self.eps, 1.0, self.rtol, self.atol, *self._kernel_args(), self._l1_tol(), dense,
+            kern.DOP853_A, kern.DOP853_B, kern.DOP853_C, kern.DOP853_E3, kern.DOP853_E5, kern.DOP853_D)
+        self.nfev += nfev
+        if status != kern.OK:
+            raise ShootingFailure(kern.MESSAGES[status])
+        yend = y.reshape(5, len(lam))
+        sol = DenseShot(ts[: steps + 1], y_old[:steps], F[:steps]) if dense else None
+        return Shot(yend[0], yend[1], yend[4], nfev, sol)
+
+    def node_stretches(self, eq: "Equilibrium", X) -> tuple[np.ndarray, np.ndarray]:
+        """l1, l2 of an equilibrium at the points X (the compiled ``fields``: what the dashpot rates need)."""
+        sol = eq.sol
+        return kern.node_stretches(sol.ts, sol.y_old, sol.F, len(sol.y_old), np.asarray(eq.weights, dtype=float),
+                                   np.ascontiguousarray(X, dtype=float), self.eps, float(eq.lam),
+                                   *self._kernel_args(), 1e-13)
 
     # ------------------------------------------------------------------ fields along X
     def profile(self, lam: float, p: float, X) -> dict:
@@ -717,8 +681,8 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
         counters["rhs"] += 1
         e = equilibrium(t, zeta)
         z1, z2 = split(zeta)
-        f = sh.fields(e, nodes)
-        resp = response(material, f["l1"], f["l2"], z1, z2, sh.phi)
+        l1, l2 = sh.node_stretches(e, nodes)
+        resp = response(material, l1, l2, z1, z2, sh.phi)
         r1, r2 = dashpot_rates(material, resp)
         return np.concatenate([r1.ravel(), r2.ravel()]), e
 

@@ -56,6 +56,54 @@ def test_scalar_right_hand_side_is_the_springs_law():
         np.testing.assert_allclose(out[4], np.pi * x * x * l1 * np.sin(th), rtol=1e-9)
 
 
+def test_compiled_law_is_the_material_response():
+    """The shot's compiled springs (shooting_kernels.spring_stress, on material.gent_point) and its scalar l1
+    Newton against material.response at points of two branches with dashpots, phi > 0."""
+    from dedae.bench import shooting_kernels as kern
+
+    mat = Material(k=0.3, jlim=200.0, branches=(Branch(0.4, 150.0, 1.0), Branch(0.3, 270.0, 4.0)))
+    springs = sh.Springs(mat)
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        l1, l2 = 1.0 + 2.0 * rng.random(2)
+        z1, z2 = 0.3 * rng.random((2, 2, 1))
+        ref = response(mat, np.array([l1]), np.array([l2]), z1, z2, 0.13)
+        r1, r2 = (np.ascontiguousarray(r[:, 0]) for r in springs.ratios(z1, z2))
+        S1, S2, H11, ok = kern.spring_stress(l1 * l1, l2 * l2, r1, r2, springs.mu_flat, springs.jlim_flat, 0.13 ** 2)
+        assert ok
+        np.testing.assert_allclose([S1, S2, H11], [ref.S[0][0], ref.S[1][0], ref.H[0][0]], rtol=1e-13)
+        status, got, _, _ = kern.invert_l1_point(S1 / l1, l2, 1.5, r1, r2, springs.mu_flat, springs.jlim_flat,
+                                                 0.13 ** 2, 1e-13)
+        assert status == kern.OK and got == pytest.approx(l1, rel=1e-12)
+
+
+def test_compiled_shot_takes_the_steps_of_scipys_dop853():
+    """A compiled shot (three stacked trajectories, a non-uniform dashpot field) against scipy's solve_ivp
+    (DOP853, same tolerances, rtol 1e-9) on the same compiled right-hand side: the same right-hand-side count
+    (as many steps), the same end state and dense output to the integration tolerance."""
+    from scipy.integrate import solve_ivp
+
+    mat = Material.paper(0.5)
+    nodes = np.linspace(0.0, 1.0, 7)
+    f1, f2 = _smooth_field(nodes)
+    shooter = sh.Shooter(mat, 0.11, sh.DashpotField(nodes, f1[None], f2[None]), rtol=1e-9)
+    lam, p = [1.5, 1.5 + 1e-7, 1.5], [1.2, 1.2, 1.2 + 1e-7]
+    shot = shooter.shoot(lam, p, dense=True)
+    ref = solve_ivp(shooter.rhs_factory(p), (shooter.eps, 1.0), shooter.pole_start(lam, p).ravel(), method="DOP853",
+                    rtol=shooter.rtol, atol=shooter.atol, dense_output=True)
+    assert ref.status == 0 and shot.nfev == ref.nfev
+    end = ref.y[:, -1].reshape(5, 3)
+    # the first steps' error estimates are at rounding level (z ~ eps^2, V ~ eps^4 near the pole), so scipy's
+    # summation order moves the step points by up to 3e-4: the states then differ by the two step sequences'
+    # integration errors (measured: 4e-11 at X = 1, 2.2e-10 inside), within the tolerance
+    np.testing.assert_allclose(shot.x1, end[0], rtol=0.1 * shooter.rtol)
+    np.testing.assert_allclose(shot.V, end[4], rtol=0.1 * shooter.rtol)
+    X = np.linspace(shooter.eps, 1.0, 23)
+    np.testing.assert_allclose(shot.sol(X), ref.sol(X), rtol=shooter.rtol, atol=shooter.atol)
+    # the stacked trajectories differ by the perturbations: the Jacobian's differences are far above rounding
+    assert abs(shot.x1[1] - shot.x1[0]) > 1e-4 * 1e-7 and abs(shot.x1[2] - shot.x1[0]) > 1e-4 * 1e-7
+
+
 def _smooth_field(X):
     """A frozen, non-uniform dashpot field, even at the pole with xi1 = xi2 there (as relaxation makes it)."""
     return 0.15 * np.cos(0.5 * np.pi * X), 0.15 - 0.2 * X * X
