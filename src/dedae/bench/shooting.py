@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import math
 import time as _time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import CubicSpline
@@ -358,80 +358,37 @@ class Equilibrium:
     weights: tuple = (1.0,)  # the equilibrium's trajectory as a combination of the stacked ones
 
 
-def _newton(shooter: Shooter, lam, p, free, extra=None, tol=None, max_iter=30, step_cap=0.1, dense=False,
-            linear_finish=False, max_halvings=20):
-    """Newton on the clamp residual x(1) - 1 (and ``extra(V, p)`` when two unknowns are free).
+def _newton(shooter: Shooter, lam, p, free, gas: FixedAir | None = None, tol=None, max_iter=30, step_cap=0.1,
+            dense=False, linear_finish=False, max_halvings=20):
+    """Newton on the clamp residual x(1) - 1 (and the gas law of ``gas`` when both unknowns are free), compiled
+    (shooting_kernels.newton_shots).
 
     ``free``: "lam", "p" or "lam,p". The Jacobian is a forward difference with the perturbed trajectories
     integrated together with the base one (shared steps). Steps are capped (relative ``step_cap`` in lam
-    and in p), and halved when a trajectory fails. ``dense`` keeps the dense output (for ``fields``).
+    and in p), and halved when a trajectory fails or the residual more than doubles. ``dense`` keeps the
+    dense output (for ``fields``). Below ~10 rtol a residual that no longer falls by 4 is the integration's
+    noise (a new step sequence changes x(1) by ~rtol): the iteration stops there.
 
     ``linear_finish``: when the Newton step d is so small that the residual after it, O(|d|^2), is below
     ``tol``, take the step without another shot: the state at u + d is the stacked trajectories' linear
     combination y_0 + sum_k (y_k - y_0) d_k / h_k (the same finite-difference sensitivities as the Jacobian)."""
     tol = max(2e-14, 1e-3 * shooter.rtol) if tol is None else tol
-    names = free.split(",")
-    u = np.array([lam if n == "lam" else p for n in names], dtype=float)
-    shots0 = shooter.shots
-
-    def unpack(u):
-        d = dict(zip(names, u))
-        return d.get("lam", lam), d.get("p", p)
-
-    def evaluate(u, with_jac=True):
-        la, pa = unpack(u)
-        h = [1e-7 * max(1.0, abs(v)) for v in u]
-        lams, ps = [la], [pa]
-        if with_jac:
-            for k, n in enumerate(names):
-                lams.append(la + (h[k] if n == "lam" else 0.0))
-                ps.append(pa + (h[k] if n == "p" else 0.0))
-        shot = shooter.shoot(lams, ps, dense=dense)
-        P = np.array(ps)
-        r = [shot.x1 - 1.0]
-        if extra is not None:
-            r.append(extra(shot.V, P))
-        R = np.array(r)  # (n_res, K)
-        J = (R[:, 1:] - R[:, :1]) / np.array(h)[None, :] if with_jac else None
-        shot = replace(shot, h=np.array(h))
-        return R[:, 0], J, shot
-
-    r, J, shot = evaluate(u)
-    tiny = False  # the last step was at roundoff level, or the residual stalled at the integration's noise
-    for it in range(max_iter):
-        if np.max(np.abs(r)) < tol or tiny:
-            la, pa = unpack(u)
-            return Equilibrium(float(la), float(pa), float(shot.V[0]), float(-shot.z1[0]), shooter.phi, it,
-                               shooter.shots - shots0, shooter.nfev, shot.sol, (1.0,) + (0.0,) * len(names))
-        try:
-            d = np.linalg.solve(J, -r)
-        except np.linalg.LinAlgError as exc:
-            raise ShootingFailure("singular shooting Jacobian (a fold)") from exc
-        if linear_finish and float(np.max(np.abs(d) / np.maximum(np.abs(u), 1.0))) ** 2 < tol:
-            w = d / shot.h
-            weights = (1.0 - float(np.sum(w)),) + tuple(float(v) for v in w)
-            la, pa = unpack(u + d)
-            return Equilibrium(float(la), float(pa), float(np.dot(weights, shot.V)), float(-np.dot(weights, shot.z1)),
-                               shooter.phi, it + 1, shooter.shots - shots0, shooter.nfev, shot.sol, weights)
-        cap = step_cap * np.maximum(np.abs(u), 1.0)
-        scale = min(1.0, float(np.min(cap / np.maximum(np.abs(d), 1e-300))))
-        d = d * scale
-        for _ in range(max_halvings):
-            try:
-                r_new, J_new, shot_new = evaluate(u + d)
-            except ShootingFailure:
-                d = 0.5 * d
-                continue
-            if np.max(np.abs(r_new)) < 2.0 * np.max(np.abs(r)) + tol or scale < 1.0:
-                break
-            d = 0.5 * d
-        else:
-            raise ShootingFailure("Newton: no admissible step")
-        # a new step sequence changes x(1) by ~ rtol: below ~ 10 rtol a residual that no longer falls is noise
-        stalled = np.max(np.abs(r_new)) > 0.25 * np.max(np.abs(r)) and np.max(np.abs(r_new)) < 10 * shooter.rtol
-        tiny = bool(np.all(np.abs(d) < 1e-13 * np.maximum(np.abs(u), 1.0))) or bool(stalled)
-        u, r, J, shot = u + d, r_new, J_new, shot_new
-    raise ShootingFailure(f"Newton did not converge (residual {np.max(np.abs(r)):.2e})")
+    mode = {"lam": kern.FREE_LAM, "p": kern.FREE_P, "lam,p": kern.FREE_LAM_P}[free]
+    u = np.array([lam, p] if mode == kern.FREE_LAM_P else [lam if mode == kern.FREE_LAM else p], dtype=float)
+    g = np.array([gas.p_atm, gas.chamber_volume, gas.kappa, gas.content] if gas is not None else [0.0] * 4)
+    status, it, u, V, z, weights, shots, nfev, steps, ts, y_old, F = kern.newton_shots(
+        mode, u, float(lam), float(p), g, float(tol), int(max_iter), float(step_cap), bool(linear_finish),
+        int(max_halvings), shooter.eps, shooter.rtol, shooter.atol, *shooter._kernel_args(), shooter._l1_tol(),
+        bool(dense), kern.DOP853_A, kern.DOP853_B, kern.DOP853_C, kern.DOP853_E3, kern.DOP853_E5, kern.DOP853_D)
+    shooter.shots += shots
+    shooter.nfev += nfev
+    if status != kern.OK:
+        raise ShootingFailure(kern.MESSAGES[status])
+    la = u[0] if mode != kern.FREE_P else lam
+    pa = u[0] if mode == kern.FREE_P else (u[1] if mode == kern.FREE_LAM_P else p)
+    sol = DenseShot(ts[: steps + 1], y_old[:steps], F[:steps]) if dense else None
+    return Equilibrium(float(la), float(pa), float(V), float(-z), shooter.phi, int(it), int(shots), shooter.nfev, sol,
+                       tuple(float(w) for w in weights))
 
 
 def pressure_at_stretch(shooter: Shooter, lam: float, p_guess: float, **kw) -> Equilibrium:
@@ -446,12 +403,7 @@ def stretch_at_pressure(shooter: Shooter, p: float, lam_guess: float, **kw) -> E
 
 def fixed_air(shooter: Shooter, gas: FixedAir, lam_guess: float, p_guess: float, **kw) -> Equilibrium:
     """Fixed amount of air: (lam, p) from x(1) = 1 and (p + p_atm)(V + Vc)^kappa = C (paper 2.19)."""
-    C = gas.content
-
-    def law(Vs, P):
-        return ((P + gas.p_atm) * (Vs + gas.chamber_volume) ** gas.kappa - C) / C
-
-    return _newton(shooter, lam_guess, p_guess, "lam,p", extra=law, **kw)
+    return _newton(shooter, lam_guess, p_guess, "lam,p", gas=gas, **kw)
 
 
 # ====================================================================== p-V curves
@@ -657,11 +609,19 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
     counters = {"rhs": 0}
 
     def predict(t):
-        ts = np.array([h[0] for h in hist])
-        if len(ts) == 1 or np.ptp(ts) < 1e-12:
+        """(lam, p) at t from the interpolating polynomial (Lagrange form) through the last accepted solves."""
+        ts = [h[0] for h in hist]
+        if len(ts) == 1 or max(ts) - min(ts) < 1e-12:
             return hist[-1][1], hist[-1][2]
-        c = np.polyfit(ts - ts[-1], np.array([[h[1], h[2]] for h in hist]), min(len(ts) - 1, 2))
-        return tuple(np.polyval(c[:, j], t - ts[-1]) for j in range(2))
+        lam_p = [0.0, 0.0]
+        for i, (ti, li, pi_) in enumerate(hist):
+            w = 1.0
+            for j, tj in enumerate(ts):
+                if j != i:
+                    w *= (t - tj) / (ti - tj)
+            lam_p[0] += w * li
+            lam_p[1] += w * pi_
+        return lam_p[0], lam_p[1]
 
     def split(zeta):
         return zeta[: nb * M].reshape(nb, M), zeta[nb * M:].reshape(nb, M)

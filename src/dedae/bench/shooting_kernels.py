@@ -343,3 +343,137 @@ def node_stretches(ts, y_old, F, n_steps, weights, X, eps, lam, mu, jl, n_eq, kn
             l1 = np.nan
         l1s[j], l2s[j] = l1, l2
     return l1s, l2s
+
+
+# ====================================================================== the Newton on (lam, p)
+#: what a Newton solves for: lam at given p, p at given lam, or (lam, p) with the gas law (paper 2.19)
+FREE_LAM, FREE_P, FREE_LAM_P = 0, 1, 2
+SINGULAR, NO_STEP, NO_CONVERGENCE = 6, 7, 8
+MESSAGES.update({SINGULAR: "singular shooting Jacobian (a fold)", NO_STEP: "Newton: no admissible step",
+                 NO_CONVERGENCE: "Newton did not converge"})
+
+
+@njit(cache=True)
+def _residuals(mode, u, lam_fixed, p_fixed, gas, x0, rtol, atol, mu, jl, n_eq, knots, coef, zero_field, phi2, tol_l1,
+               dense, A, B, C, E3, E5, D):
+    """One shot of the base trajectory and one perturbed trajectory per unknown (forward differences h_k =
+    1e-7 max(1, |u_k|)): the residuals x(1) - 1 (and the gas law's ((p + p_atm)(V + Vc)^kappa - C) / C) of the
+    base, their Jacobian, and the shot."""
+    nu = 1 if mode != FREE_LAM_P else 2
+    K = nu + 1
+    h = np.empty(nu)
+    for k in range(nu):
+        h[k] = 1e-7 * max(1.0, abs(u[k]))
+    la = u[0] if mode != FREE_P else lam_fixed
+    pa = u[0] if mode == FREE_P else (u[1] if mode == FREE_LAM_P else p_fixed)
+    lams, ps = np.full(K, la), np.full(K, pa)
+    if mode == FREE_P:
+        ps[1] += h[0]
+    else:
+        lams[1] += h[0]
+    if mode == FREE_LAM_P:
+        ps[2] += h[1]
+    status, y, nfev, steps, ts, y_old, F = shoot_dop853(lams, ps, x0, 1.0, rtol, atol, mu, jl, n_eq, knots, coef,
+                                                        zero_field, phi2, tol_l1, dense, A, B, C, E3, E5, D)
+    R = np.zeros((nu, K))
+    for k in range(K):
+        R[0, k] = y[k] - 1.0
+        if mode == FREE_LAM_P:  # gas = (p_atm, chamber volume, kappa, content)
+            R[1, k] = ((ps[k] + gas[0]) * (y[4 * K + k] + gas[1]) ** gas[2] - gas[3]) / gas[3]
+    J = np.empty((nu, nu))
+    for i in range(nu):
+        for k in range(nu):
+            J[i, k] = (R[i, k + 1] - R[i, 0]) / h[k]
+    return status, R[:, 0].copy(), J, h, y, nfev, steps, ts, y_old, F
+
+
+@njit(cache=True)
+def _solve_small(J, r):
+    """d with J d = -r for one or two unknowns (Cramer); ok False when J is singular."""
+    d = np.empty(r.size)
+    if r.size == 1:
+        if J[0, 0] == 0.0:
+            return d, False
+        d[0] = -r[0] / J[0, 0]
+        return d, True
+    det = J[0, 0] * J[1, 1] - J[0, 1] * J[1, 0]
+    if det == 0.0 or not np.isfinite(det):
+        return d, False
+    d[0] = (-r[0] * J[1, 1] + r[1] * J[0, 1]) / det
+    d[1] = (-r[1] * J[0, 0] + r[0] * J[1, 0]) / det
+    return d, True
+
+
+@njit(cache=True)
+def newton_shots(mode, u, lam_fixed, p_fixed, gas, tol, max_iter, step_cap, linear_finish, max_halvings,
+                 x0, rtol, atol, mu, jl, n_eq, knots, coef, zero_field, phi2, tol_l1, dense, A, B, C, E3, E5, D):
+    """Newton on the clamp residual x(1) - 1 (and the gas law), each iteration one shot of the stacked base and
+    perturbed trajectories (dedae.bench.shooting._newton documents the safeguards: capped steps, halving on a
+    failed shot or a residual that more than doubles, a finish by the shot's linear combination, the stall at
+    the integration's noise).
+
+    Returns (status, iterations, u, V, z(1) - z(0), weights, shots, nfev, n_steps, ts, y_old, F) of the last shot."""
+    nu = u.size
+    u = u.copy()
+    shots = 1
+    status, r, J, h, y, nfev, steps, ts, y_old, F = _residuals(mode, u, lam_fixed, p_fixed, gas, x0, rtol, atol, mu,
+                                                               jl, n_eq, knots, coef, zero_field, phi2, tol_l1,
+                                                               dense, A, B, C, E3, E5, D)
+    K = nu + 1
+    weights = np.zeros(K)
+    weights[0] = 1.0
+    if status != OK:
+        return status, 0, u, np.nan, np.nan, weights, shots, nfev, steps, ts, y_old, F
+    tiny = False
+    for it in range(max_iter):
+        rmax = np.max(np.abs(r))
+        if rmax < tol or tiny:
+            return OK, it, u, y[4 * K], y[K], weights, shots, nfev, steps, ts, y_old, F
+        d, ok = _solve_small(J, r)
+        if not ok:
+            return SINGULAR, it, u, np.nan, np.nan, weights, shots, nfev, steps, ts, y_old, F
+        rel = 0.0
+        for k in range(nu):
+            rel = max(rel, abs(d[k]) / max(abs(u[k]), 1.0))
+        if linear_finish and rel * rel < tol:
+            weights[0] = 1.0
+            for k in range(nu):
+                weights[k + 1] = d[k] / h[k]
+                weights[0] -= weights[k + 1]
+            V = z = 0.0
+            for k in range(K):
+                V += weights[k] * y[4 * K + k]
+                z += weights[k] * y[K + k]
+            return OK, it + 1, u + d, V, z, weights, shots, nfev, steps, ts, y_old, F
+        scale = 1.0
+        for k in range(nu):
+            scale = min(scale, step_cap * max(abs(u[k]), 1.0) / max(abs(d[k]), 1e-300))
+        d = d * scale
+        found = False
+        for _ in range(max_halvings):
+            shots += 1
+            st, r_new, J_new, h_new, y_new, nf, st_new, ts_new, yo_new, F_new = _residuals(
+                mode, u + d, lam_fixed, p_fixed, gas, x0, rtol, atol, mu, jl, n_eq, knots, coef, zero_field, phi2,
+                tol_l1, dense, A, B, C, E3, E5, D)
+            nfev += nf
+            if st != OK:
+                d = 0.5 * d
+                continue
+            if np.max(np.abs(r_new)) < 2.0 * rmax + tol or scale < 1.0:
+                found = True
+                break
+            d = 0.5 * d
+        if not found:
+            return NO_STEP, it, u, np.nan, np.nan, weights, shots, nfev, steps, ts, y_old, F
+        # a new step sequence changes x(1) by ~ rtol: below ~ 10 rtol a residual that no longer falls is noise
+        rn = np.max(np.abs(r_new))
+        stalled = rn > 0.25 * rmax and rn < 10.0 * rtol
+        tiny = stalled
+        if not stalled:
+            tiny = True
+            for k in range(nu):
+                if not abs(d[k]) < 1e-13 * max(abs(u[k]), 1.0):
+                    tiny = False
+        u = u + d
+        r, J, h, y, steps, ts, y_old, F = r_new, J_new, h_new, y_new, st_new, ts_new, yo_new, F_new
+    return NO_CONVERGENCE, max_iter, u, np.nan, np.nan, weights, shots, nfev, steps, ts, y_old, F
