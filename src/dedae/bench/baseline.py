@@ -11,6 +11,11 @@ front). The bench reports; it asserts nothing.
   Work includes the inflation to p0 and the voltage switch-on for both methods.
 * S1 whole (t in [0, 10], the bench's reference and its outputs, through the snap-through): the shooting
   against the DAE rows of the bench's work-precision study, with the bench's own error measure (bench.errors).
+* S1 at six times (t = 0.1, 0.2, 1, 2, 5, 10; ``s1_work_precision``): the compiled shooting over dashpot nodes
+  M = 13 ... 80, each with the shape tolerance that reaches its error fastest, against dedae over
+  ``numerics.accuracy`` 1e-3 ... 1e-6 (the user's path). The methods are ``Method`` entries (a name, settings and
+  a callable), so a variant is one more entry; each setting runs 3 times after a warm-up, the fastest kept.
+  Error: the largest relative error of V at the six times against the bench's S1 reference.
 * Each S1 comparison runs the shooting in two forms: with the paper's own time scheme (``stepper="euler"``: a
   fixed time increment, xi advanced explicitly, the paper after its eq. 2.18) and with an adaptive
   Dormand-Prince step (``stepper="dopri"``, an improvement on the paper's method).
@@ -30,9 +35,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import os
 import sys
 import time
-from dataclasses import replace
+from collections.abc import Callable
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -96,6 +103,168 @@ def s1_whole_shoot(M: int, rtol: float, ref: dict, stepper: str = "dopri", dt: f
     m = {"V": V, "pole": np.full_like(V, np.nan), "snap_t": snap.t if snap else np.nan,
          "jump": (snap.V_after - snap.V_before) if snap else np.nan}
     return bench.errors("S1", m, ref)["err_V"], wall, cpu, res.shots
+
+
+# ====================================================================== S1: work-precision at the six times
+#: the times at which S1's V is compared (0.1, 0.2 before the snap-through at t ~ 0.312; 1, 2, 5, 10 after it)
+S1_TIMES = (0.1, 0.2, 1.0, 2.0, 5.0, 10.0)
+#: the compiled shooting's ladder: dashpot nodes M and, per M, the shape tolerance rtol that reaches the error
+#: of that M in the least time (picked from rtol 1e-4 ... 1e-10 on this machine; README, "Cross-check and
+#: baseline"); the time steps' tolerance is 10 rtol (run_transient's default)
+SHOOTING_LADDER = ((13, 1e-5), (20, 1e-5), (27, 1e-6), (40, 1e-6), (60, 1e-7), (80, 1e-8))
+#: the project's ladder: ``numerics.accuracy`` (N and rtol picked by the error model, docs/numerics.md)
+DAE_ACCURACIES = (1e-3, 1e-4, 1e-5, 1e-6)
+
+
+@dataclass(frozen=True)
+class Method:
+    """One entry of the S1 comparison: ``run(setting)`` -> (resolution, rtol, V at S1_TIMES, solver wall s),
+    for each of ``settings`` (another variant of a method is one more Method)."""
+
+    name: str
+    settings: tuple
+    run: Callable
+
+
+@dataclass(frozen=True)
+class WorkPrecisionPoint:
+    """One run of a method on S1: relative errors of V at S1_TIMES against the bench's reference, the largest,
+    and the fastest solver wall time of the repeats (the kernels compiled and warm)."""
+
+    method: str
+    resolution: int
+    rtol: float
+    errors: tuple
+    err_V: float
+    wall_s: float
+    repeats: int
+
+
+def shooting_method(ladder=SHOOTING_LADDER, name: str = "shooting (compiled)") -> Method:
+    """The paper's method (dedae.bench.shooting, adaptive Dormand-Prince 5(4) in t) over (M, rtol) settings."""
+    def run(setting):
+        M, rtol = setting
+        res = sh.run_transient(S1_MATERIAL, S1_P0, S1_VC, S1_PHI, np.array((0.0,) + S1_TIMES), M=M, rtol=rtol)
+        if res.status != "complete" or len(res.V) != len(S1_TIMES) + 1:
+            raise RuntimeError(f"shooting S1 run M = {M}, rtol {rtol:g}: {res.status}")
+        return M, rtol, res.V[1:], res.wall_s
+
+    return Method(name, tuple(ladder), run)
+
+
+def dae_method(accuracies=DAE_ACCURACIES, name: str = "dedae") -> Method:
+    """The project on S1 through the user's path: ``numerics.accuracy`` picks N and rtol (bench.scene, measure)."""
+    def run(accuracy):
+        sc = bench.scene("S1", accuracy=accuracy, outputs=[0.0, *S1_TIMES])
+        m = bench.measure(sc)
+        if m["status"] != "complete" or len(m["V"]) != len(S1_TIMES) + 1:
+            raise RuntimeError(f"dedae S1 run accuracy {accuracy:g}: {m['status']}")
+        return sc.grid.cells, sc.rtol, m["V"][1:], m["wall_s"]
+
+    return Method(name, tuple(accuracies), run)
+
+
+def reference_at(ref: dict, times=S1_TIMES) -> np.ndarray:
+    """The reference's V at ``times`` (each must be one of its output times)."""
+    t = np.asarray(ref["t"], dtype=float)
+    idx = [int(np.argmin(np.abs(t - x))) for x in times]
+    if not np.allclose(t[idx], times, rtol=0.0, atol=1e-12):
+        raise ValueError("the reference has no output at some of the compared times")
+    return np.asarray(ref["values"]["V"], dtype=float)[idx]
+
+
+def s1_work_precision(methods, ref: dict, repeats: int = 3, log=lambda s: None) -> list[WorkPrecisionPoint]:
+    """Each method over its settings in this process: one warm-up run first (kernels compiled or loaded), then
+    ``repeats`` runs of each setting, the fastest kept (timings under load are noisy upwards)."""
+    V_ref = reference_at(ref)
+    points = []
+    for method in methods:
+        method.run(method.settings[0])
+        for setting in method.settings:
+            walls = []
+            for _ in range(repeats):
+                res, rtol, V, wall = method.run(setting)
+                walls.append(wall)
+            errs = np.abs(np.asarray(V) - V_ref) / np.abs(V_ref)
+            points.append(WorkPrecisionPoint(method.name, int(res), float(rtol), tuple(float(e) for e in errs),
+                                             float(np.max(errs)), float(min(walls)), repeats))
+            log(f"  S1 {method.name} {res} rtol {rtol:g}: err_V {points[-1].err_V:.2e}, {min(walls):.3f} s")
+    return points
+
+
+_COMPILE_PROBE = """
+import time
+t0 = time.perf_counter()
+import numpy as np
+from dedae.bench import shooting as sh
+from dedae.model.material import Material
+t1 = time.perf_counter()
+args = (Material.paper(0.5), 1.9, 275.0, 0.12, np.array([0.0, 0.01]))
+walls = []
+for _ in range(2):
+    w0 = time.perf_counter()
+    sh.run_transient(*args, M=5, rtol=1e-5)
+    walls.append(time.perf_counter() - w0)
+print(t1 - t0, walls[0], walls[1])
+"""
+
+
+def shooting_compile_costs() -> dict:
+    """The compiled shooting's start-up in fresh interpreters: ``cold`` with an empty kernel cache (the first run
+    compiles), ``warm`` with the cache it left. Import s, first and second short run s (t in [0, 0.01], M = 5)."""
+    import os
+    import subprocess
+    import tempfile
+
+    out = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for kind in ("cold", "warm"):
+            r = subprocess.run([sys.executable, "-c", _COMPILE_PROBE], env=env, capture_output=True, text=True,
+                               timeout=1800)
+            vals = [float(v) for v in r.stdout.split()[-3:]] if r.returncode == 0 else [np.nan] * 3
+            out[kind] = dict(zip(("import_s", "first_run_s", "second_run_s"), vals))
+    return out
+
+
+def s1_work_precision_lines(points, compile_costs: dict | None = None) -> list[str]:
+    """The S1 table (each point's errors at S1_TIMES) and the time ratios at equal error against the shooting."""
+    load = os.getloadavg()
+    lines = ["", f"## S1 work-precision at t = {', '.join(f'{t:g}' for t in S1_TIMES)} (t in [0, 10], through "
+             "the snap-through)", "",
+             "Error: the largest relative error of V at these times against the bench's S1 reference; wall: the "
+             f"solver's seconds, fastest of {points[0].repeats if points else 0} runs after a warm-up (compiled "
+             f"kernels loaded). Load average during the bench: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}.", "",
+             "| method | N or M | rtol | " + " | ".join(f"err t={t:g}" for t in S1_TIMES) + " | max err | wall s |",
+             "|---|---|---|" + "---|" * len(S1_TIMES) + "---|---|"]
+    for pt in points:
+        lines.append(f"| {pt.method} | {pt.resolution} | {pt.rtol:g} | " + " | ".join(f"{e:.1e}" for e in pt.errors)
+                     + f" | {pt.err_V:.2e} | {pt.wall_s:.3f} |")
+    names = list(dict.fromkeys(pt.method for pt in points))
+    shoot = [n for n in names if n.startswith("shooting")]
+    if shoot:
+        base = [(pt.err_V, pt.wall_s) for pt in points if pt.method == shoot[0]]
+        lines += ["", f"Time at equal error: ratio = method's s / {shoot[0]}'s s (< 1: the method is faster); "
+                  "log-log interpolation on each Pareto front, outside a front's range its last segment "
+                  "extrapolated (how).", "",
+                  "| method | rel. error | method s | shooting s | ratio | how |", "|---|---|---|---|---|---|"]
+        for name in names:
+            if name == shoot[0]:
+                continue
+            other = [(pt.err_V, pt.wall_s) for pt in points if pt.method == name]
+            rat = equal_error_ratios(other, base, n_levels=4)
+            if not rat:
+                lines.append(f"| {name} | too few points | | | | |")
+            for err, ta, tb, q, how in rat:
+                lines.append(f"| {name} | {err:.1e} | {ta:.3f} | {tb:.3f} | {q:.2f} | {how} |")
+    if compile_costs:
+        c, w = compile_costs.get("cold", {}), compile_costs.get("warm", {})
+        lines += ["", "Start-up of the compiled shooting (fresh interpreter; a run to t = 0.01 at M = 5): cold "
+                  f"(empty kernel cache) import {c.get('import_s', np.nan):.2f} s, first run "
+                  f"{c.get('first_run_s', np.nan):.1f} s (compilation), second {c.get('second_run_s', np.nan):.3f} s; "
+                  f"warm (cached) import {w.get('import_s', np.nan):.2f} s, first run "
+                  f"{w.get('first_run_s', np.nan):.2f} s, second {w.get('second_run_s', np.nan):.3f} s."]
+    return lines
 
 
 # ====================================================================== S3
@@ -353,6 +522,21 @@ def run(outdir: Path, quick: bool = False, s1_whole: tuple | None = None) -> lis
                          "dt": dt if dt else np.nan, "wall_s": wall, "cpu_s": cpu, "work": work, "err": err})
             whole[method].append(rows[-1])
 
+    # ---------------- S1 at the six times: the compiled shooting against dedae's numerics.accuracy ladder
+    six_lines = []
+    if s1_whole is not None:
+        if quick:
+            methods = [shooting_method(SHOOTING_LADDER[:1] + SHOOTING_LADDER[2:3]), dae_method(DAE_ACCURACIES[:2])]
+        else:
+            methods = [shooting_method(), dae_method()]
+        points = s1_work_precision(methods, s1_whole[0], repeats=1 if quick else 3)
+        with open(out / "baseline_s1_times.csv", "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(["method", "resolution", "rtol"] + [f"err_t{t:g}" for t in S1_TIMES] + ["err_V", "wall_s"])
+            for pt in points:
+                wr.writerow([pt.method, pt.resolution, pt.rtol, *pt.errors, pt.err_V, pt.wall_s])
+        six_lines = s1_work_precision_lines(points, None if quick else shooting_compile_costs())
+
     # ---------------- S3
     ref_folds = s3_shoot(s3_ref_rtol)[0]
 
@@ -428,6 +612,7 @@ def run(outdir: Path, quick: bool = False, s1_whole: tuple | None = None) -> lis
                 for err, ta, tb, q, how in rat:
                     lines.append(f"| {name} | {other} | {clock[:-2]} | {err:.1e} | {ta:.2f} | {tb:.2f} | {q:.3f} | "
                                  f"{1 / q:.1f} | {how} |")
+    lines += six_lines
     if not quick:
         lines += snap_table()
     lines += ["", f"Total wall time {time.perf_counter() - t_start:.1f} s."]

@@ -254,3 +254,26 @@ def test_paper_time_scheme_is_first_order_and_agrees_with_the_adaptive_one():
     assert errs[0] / errs[1] == pytest.approx(2.0, rel=0.2)
     with pytest.raises(ValueError, match="dt > 0"):
         sh.run_transient(mat, 1.9, 275.0, 0.12, t_out, M=5, stepper="euler")
+
+
+def test_s1_work_precision_runs_each_method_after_a_warm_up_and_keeps_the_fastest_repeat():
+    """bench_baseline.s1_work_precision: errors of V at the six times against the reference, the largest of them,
+    the fastest of the repeats; one warm-up run per method before the timed ones."""
+    from dedae.bench import baseline as bb
+
+    times = np.array(bb.S1_TIMES)
+    ref = {"t": [0.0, *times], "values": {"V": [2.6, *(3.0 + times)]}}
+    calls = []
+
+    def run(setting):
+        calls.append(setting)
+        rel = np.where(times == 1.0, 2.0 * setting, setting)  # t = 1 carries the largest error
+        return 7, 1e-6, (3.0 + times) * (1.0 + rel), 1.0 + 0.1 * (len(calls) % 3)
+
+    pts = bb.s1_work_precision([bb.Method("toy", (1e-3, 1e-5), run)], ref, repeats=3)
+    assert calls == [1e-3] + [1e-3] * 3 + [1e-5] * 3
+    assert [p.err_V for p in pts] == pytest.approx([2e-3, 2e-5], rel=1e-12)
+    assert pts[0].errors[0] == pytest.approx(1e-3, rel=1e-12)
+    assert all(p.wall_s == pytest.approx(1.0) for p in pts)
+    with pytest.raises(ValueError, match="no output"):
+        bb.reference_at({"t": [0.0, 0.15], "values": {"V": [1.0, 2.0]}})
