@@ -478,6 +478,8 @@ def run(outdir: Path, quick: bool = False, s1_whole: tuple | None = None) -> lis
                         (25, 1e-8, "dopri", None), (17, 1e-7, "euler", 1e-2), (17, 1e-7, "euler", 3e-3)]
         s3_rtols, s3_cells, s3_ref_rtol = [1e-3, 1e-4, 1e-5, 1e-6, 1e-8], [25, 50, 100, 200, 400, 800, 1600, 3200], 1e-11
     t_out = np.linspace(0.0, T, n_out)
+    # load the shooting's compiled kernels before any timed run (the DAE's are loaded by its reference runs)
+    sh.run_transient(S1_MATERIAL, S1_P0, S1_VC, S1_PHI, np.array([0.0, 0.01]), M=5, rtol=1e-4)
 
     # ---------------- S1
     n_half, n_fine, rtol_ref = dae_ref
