@@ -109,7 +109,7 @@ def s1_whole_shoot(M: int, rtol: float, ref: dict, stepper: str = "dopri", dt: f
 #: the times at which S1's V is compared (0.1, 0.2 before the snap-through at t ~ 0.312; 1, 2, 5, 10 after it)
 S1_TIMES = (0.1, 0.2, 1.0, 2.0, 5.0, 10.0)
 #: the compiled shooting's ladder: dashpot nodes M and, per M, the shape tolerance rtol that reaches the error
-#: of that M in the least time (picked from rtol 1e-4 ... 1e-10 on this machine; README, "Cross-check and
+#: of that M in the least time (picked from a scan of rtol 1e-4 ... 1e-9 on this machine; README, "Cross-check and
 #: baseline"); the time steps' tolerance is 10 rtol (run_transient's default)
 SHOOTING_LADDER = ((13, 1e-5), (20, 1e-5), (27, 1e-6), (40, 1e-6), (60, 1e-7), (80, 1e-8))
 #: the project's ladder: ``numerics.accuracy`` (N and rtol picked by the error model, docs/numerics.md)
