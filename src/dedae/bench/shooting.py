@@ -19,7 +19,7 @@ Euler-Lagrange equations of the potential G, whose z equation integrates to T si
     V' = pi x^2 l1 sin(theta)                                                    (enclosed volume)
 
 with l2 = x / X (paper 2.4) and l1 recovered at every point from T / X = sigma1 / l1 = dW_hat/dl1 at the
-local dashpot stretches xi(X) (a scalar Newton, vectorised over the trajectories integrated together).
+local dashpot stretches xi(X) (a scalar Newton per trajectory and point, compiled in shooting_kernels).
 Because l1 is recovered from T rather than integrated from the paper's eq. (2.16), the terms
 -X (d(sigma1/l1)/dxi1 xi1' + d(sigma1/l1)/dxi2 xi2') that the printed (2.16) omits (docs/model.md,
 "Where the printed equations are incomplete") are present automatically: T' does not involve xi'.
@@ -147,9 +147,9 @@ class Springs:
     """The material's Gent springs stacked on a leading axis, for the shooting's small vectors.
 
     The same law as material.gent / material.response (paper 2.8, 2.10, 2.11), written in squared stretches
-    with every spring in one set of array operations: a shooting right-hand side evaluates it for a handful
-    of points thousands of times, where per-call overhead, not arithmetic, is the cost. tests/unit/bench/test_shooting.py
-    checks it against material.response."""
+    with every spring in one set of array operations, for ``fields`` (an equilibrium's state at many points);
+    the shots use the compiled shooting_kernels.spring_stress on material.gent_point.
+    tests/unit/bench/test_shooting.py checks both against material.response."""
 
     def __init__(self, material: Material):
         self.material = material
