@@ -1,8 +1,11 @@
 """The paper's method, independently: shooting from the pole along X (paper section 2, eqs. 2.1-2.19).
 
 An independent cross-check of the finite-difference membrane (membrane.py); only the constitutive law
-(material.response, material.dashpot_rates; Springs restates material.gent for speed, tested against it)
-is shared.
+(material.gent_point in the compiled shots, material.response and material.dashpot_rates for the dashpot
+rates; Springs restates the law in numpy for the fields along X, tested against it) is shared.
+
+The shots are compiled (shooting_kernels: numba, DOP853 with scipy's step control, the l1 Newton, the spline
+of the dashpot field, the pole series); the Newton on (lam, p) and the time stepping are Python.
 
 State along X, per trajectory: (x, z, theta, T, V) with the meridional force T = X sigma1 / l1
 (= sigma1 h x with h = 1 / (l1 l2): the force per radian of the parallel circle, the bracket of the paper's
@@ -16,7 +19,7 @@ Euler-Lagrange equations of the potential G, whose z equation integrates to T si
     V' = pi x^2 l1 sin(theta)                                                    (enclosed volume)
 
 with l2 = x / X (paper 2.4) and l1 recovered at every point from T / X = sigma1 / l1 = dW_hat/dl1 at the
-local dashpot stretches xi(X) (a scalar Newton, vectorised over the trajectories integrated together).
+local dashpot stretches xi(X) (a scalar Newton per trajectory and point, compiled in shooting_kernels).
 Because l1 is recovered from T rather than integrated from the paper's eq. (2.16), the terms
 -X (d(sigma1/l1)/dxi1 xi1' + d(sigma1/l1)/dxi2 xi2') that the printed (2.16) omits (docs/model.md,
 "Where the printed equations are incomplete") are present automatically: T' does not involve xi'.
@@ -35,7 +38,7 @@ unknowns are the pole stretch lam and, depending on the load, the pressure p:
 * fixed air: (lam, p) from x(1) = 1 and (p + p_atm)(V + Vc)^kappa = C (paper 2.19);
 * volume control: (lam, p) from x(1) = 1 and V = V*.
 Each Newton iteration integrates the base trajectory and one perturbed trajectory per unknown *together*
-(one solve_ivp call, shared adaptive steps), so the finite-difference Jacobian is free of step-selection
+(one compiled shot, shared adaptive steps), so the finite-difference Jacobian is free of step-selection
 noise (internal numerical differentiation).
 
 Time (the paper's approach, after eq. 2.18): the dashpot log-stretches zeta = ln xi live on M nodes in X,
@@ -50,13 +53,12 @@ from __future__ import annotations
 
 import math
 import time as _time
-from bisect import bisect_right
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 from scipy.interpolate import CubicSpline
 
+from dedae.bench import shooting_kernels as kern
 from dedae.discrete.grid import Grid
 from dedae.model.loading import FixedAir
 from dedae.model.material import Material, dashpot_rates, response
@@ -72,7 +74,9 @@ class DashpotField:
     """zeta_1(X), zeta_2(X) per branch: a cubic spline through node values, even at the pole.
 
     ``nodes`` (M,) from 0 to 1; ``zeta1``, ``zeta2`` (n_branches, M). Zero slope at X = 0 (the field is a
-    function of X^2 by symmetry), not-a-knot at X = 1."""
+    function of X^2 by symmetry), not-a-knot at X = 1. The spline's coefficients are linear in the node values:
+    scipy's CubicSpline of the identity on these nodes is computed once per node set (``spline_basis``) and a
+    field's coefficients are that basis applied to its values."""
 
     def __init__(self, nodes, zeta1, zeta2):
         self.nodes = np.asarray(nodes, dtype=float)
@@ -81,11 +85,10 @@ class DashpotField:
         self.nb = z1.shape[0]
         self.zeta1, self.zeta2 = z1, z2
         vals = np.concatenate([z1, z2]).T  # (M, 2 nb)
-        sp = CubicSpline(self.nodes, vals, axis=0, bc_type=((1, np.zeros(2 * self.nb)), "not-a-knot"))
-        self._c = sp.c  # (4, M-1, 2 nb)
-        self._x = sp.x
-        self._xl = list(sp.x)
-        self._cl = sp.c.tolist()
+        basis = spline_basis(self.nodes)  # (4, M - 1, M)
+        self.coef = np.ascontiguousarray(basis @ vals)  # (4, M - 1, 2 nb): the power basis per interval
+        self.knots = self.nodes
+        self.is_zero = self.nb == 0 or not (np.any(z1) or np.any(z2))
 
     @classmethod
     def zero(cls, material: Material):
@@ -93,28 +96,50 @@ class DashpotField:
         z = np.zeros((material.n_branches, len(nodes)))
         return cls(nodes, z, z)
 
-    def at_scalar(self, X: float):
-        """(zeta1, zeta2) at one point as Python lists (the shooting's hot path)."""
-        i = min(max(bisect_right(self._xl, X) - 1, 0), len(self._xl) - 2)
-        d = X - self._xl[i]
-        c0, c1, c2, c3 = self._cl[0][i], self._cl[1][i], self._cl[2][i], self._cl[3][i]
-        v = [((c0[j] * d + c1[j]) * d + c2[j]) * d + c3[j] for j in range(2 * self.nb)]
-        return v[: self.nb], v[self.nb:]
-
     def at(self, X):
         """(zeta1, zeta2) at scalar or array X: each of shape (nb,) or (nb, len(X))."""
-        if np.ndim(X) == 0:  # the shooting's hot path: one point
-            i = min(max(bisect_right(self._xl, X) - 1, 0), len(self._xl) - 2)
-            d = X - self._xl[i]
-            c = self._c[:, i, :]
-            v = ((c[0] * d + c[1]) * d + c[2]) * d + c[3]
-            return v[: self.nb], v[self.nb:]
         Xa = np.atleast_1d(np.asarray(X, dtype=float))
-        i = np.clip(np.searchsorted(self._x, Xa, side="right") - 1, 0, len(self._x) - 2)
-        d = (Xa - self._x[i])[:, None]
-        c = self._c[:, i, :]
+        i = np.clip(np.searchsorted(self.knots, Xa, side="right") - 1, 0, len(self.knots) - 2)
+        d = (Xa - self.knots[i])[:, None]
+        c = self.coef[:, i, :]
         v = ((c[0] * d + c[1]) * d + c[2]) * d + c[3]  # (n, 2 nb)
+        if np.ndim(X) == 0:
+            return v[0, : self.nb], v[0, self.nb:]
         return v[:, : self.nb].T, v[:, self.nb:].T
+
+
+_BASES: dict = {}
+
+
+def spline_basis(nodes: np.ndarray) -> np.ndarray:
+    """(4, M - 1, M): the coefficients of the even-at-the-pole, not-a-knot cubic spline through each unit vector
+    of the M nodes (a field's spline is this basis applied to its node values; cached per node set)."""
+    key = nodes.tobytes()
+    if key not in _BASES:
+        M = len(nodes)
+        sp = CubicSpline(nodes, np.eye(M), axis=0, bc_type=((1, np.zeros(M)), "not-a-knot"))
+        _BASES[key] = np.ascontiguousarray(sp.c)
+    return _BASES[key]
+
+
+class DenseShot:
+    """The dense output of one compiled shot (scipy's DOP853 interpolant per step, shooting_kernels.dense_at):
+    called at X (scalar or array) it returns the stacked state, (5 K,) or (5 K, len(X)), as OdeSolution does."""
+
+    def __init__(self, ts, y_old, F):
+        self.ts, self.y_old, self.F = ts, y_old, F
+
+    def __call__(self, X):
+        Xa = np.atleast_1d(np.asarray(X, dtype=float))
+        n_steps = len(self.y_old)
+        i = np.clip(np.searchsorted(self.ts, Xa, side="left") - 1, 0, n_steps - 1)
+        x = ((Xa - self.ts[i]) / (self.ts[i + 1] - self.ts[i]))[:, None]
+        y = np.zeros((len(Xa), self.y_old.shape[1]))
+        for r, f in enumerate(self.F[i].transpose(1, 0, 2)[::-1]):  # Horner in x and 1 - x, as Dop853DenseOutput
+            y += f
+            y *= x if r % 2 == 0 else 1.0 - x
+        y += self.y_old[i]
+        return y[0] if np.ndim(X) == 0 else y.T
 
 
 # ====================================================================== constitutive law at points
@@ -122,9 +147,9 @@ class Springs:
     """The material's Gent springs stacked on a leading axis, for the shooting's small vectors.
 
     The same law as material.gent / material.response (paper 2.8, 2.10, 2.11), written in squared stretches
-    with every spring in one set of array operations: a shooting right-hand side evaluates it for a handful
-    of points thousands of times, where per-call overhead, not arithmetic, is the cost. tests/test_shooting.py
-    checks it against material.response."""
+    with every spring in one set of array operations, for ``fields`` (an equilibrium's state at many points);
+    the shots use the compiled shooting_kernels.spring_stress on material.gent_point.
+    tests/unit/bench/test_shooting.py checks both against material.response."""
 
     def __init__(self, material: Material):
         self.material = material
@@ -132,6 +157,7 @@ class Springs:
         jl = ([material.jlim] if material.k > 0 else []) + [b.jlim for b in material.branches]
         self.mu = np.array(mus)[:, None]
         self.jlim = np.array(jl)[:, None]
+        self.mu_flat, self.jlim_flat = np.ascontiguousarray(mus, dtype=float), np.ascontiguousarray(jl, dtype=float)
         self.eq = 1 if material.k > 0 else 0  # springs before the branches
 
     def ratios(self, z1, z2):
@@ -191,13 +217,13 @@ def invert_l1(springs: Springs, w, l2, r1, r2, phi, guess, tol=1e-13, max_iter=5
 # ====================================================================== one shot
 @dataclass(frozen=True)
 class Shot:
-    """The end of the trajectories of one solve_ivp call (arrays over the stacked trajectories)."""
+    """The end of the trajectories of one shot (arrays over the stacked trajectories)."""
 
     x1: np.ndarray  # x(1)
     z1: np.ndarray  # z(1) - z(0): minus the pole height
     V: np.ndarray  # enclosed volume
     nfev: int
-    sol: object  # scipy OdeSolution (dense output) or None
+    sol: object  # DenseShot (dense output) or None
     h: np.ndarray | None = None  # the parameter perturbations of the stacked trajectories (set by Newton)
 
 
@@ -205,14 +231,13 @@ class Shooter:
     """Integrates the shape equations (module docstring) from the pole for given (lam, p) pairs."""
 
     def __init__(self, material: Material, phi: float = 0.0, field: DashpotField | None = None,
-                 rtol: float = 1e-8, method: str = "DOP853"):
+                 rtol: float = 1e-8):
         self.material = material
         self.springs = Springs(material)
         self.phi = float(phi)
         self.field = field if field is not None else DashpotField.zero(material)
         self.rtol = float(rtol)
         self.atol = 1e-3 * self.rtol
-        self.method = method
         self.eps = min(1e-3, 0.1 * np.sqrt(self.rtol))
         self.nfev = 0  # right-hand-side evaluations (each a vector over the stacked trajectories)
         self.shots = 0
@@ -224,130 +249,69 @@ class Shooter:
         return self.springs.ratios(*self.field.at(X))
 
     def pole_start(self, lam, p):
-        """State at X = eps from the pole series (module docstring)."""
-        lam = np.asarray(lam, dtype=float)
-        p = np.asarray(p, dtype=float)
-        r1, r2 = self._ratios(0.0)
-        S1, S2, _ = self.springs.stress(lam, lam, r1, r2, self.phi)
-        a = p * lam ** 3 / (S1 + S2)
-        e = self.eps
-        return np.stack([lam * e, -0.5 * lam * a * e * e, a * e, e * S1 / lam,
-                         0.25 * np.pi * lam ** 3 * a * e ** 4])
+        """State (5, K) at X = eps from the pole series (module docstring; shooting_kernels.pole_start)."""
+        lam = np.ascontiguousarray(np.atleast_1d(lam), dtype=float)
+        p = np.ascontiguousarray(np.atleast_1d(p), dtype=float) * np.ones_like(lam)
+        n_spr = len(self.springs.mu_flat)
+        y0 = kern.pole_start(lam, p, self.eps, *self._kernel_args(), np.empty(n_spr), np.empty(n_spr),
+                             np.empty(max(self.field.coef.shape[2], 1)))
+        return y0.reshape(5, len(lam))
+
+    def _kernel_args(self):
+        """The springs and the dashpot spline as the compiled kernels read them (shooting_kernels)."""
+        field = self.field
+        return (self.springs.mu_flat, self.springs.jlim_flat, self.springs.eq, field.knots, field.coef,
+                field.is_zero, self.phi * self.phi)
+
+    def _l1_tol(self):
+        return min(1e-10, max(1e-14, 1e-4 * self.rtol))
 
     def rhs_factory(self, p):
-        """The right-hand side for K stacked trajectories, in plain Python floats.
+        """The right-hand side for K stacked trajectories (the compiled shooting_kernels.shape_rhs, the law of
+        ``Springs.stress``; tests/unit/bench/test_shooting.py checks it against Springs and invert_l1).
 
-        A shot needs the right-hand side a few hundred times for a handful of trajectories; numpy's per-call
-        overhead on such tiny vectors costs ~10x the arithmetic, so the hot path (the l1 inversion and the
-        shape equations) loops over the trajectories with scalars. It is the law of ``Springs.stress``
-        (tests/test_shooting.py checks the two against each other and Springs against material.response)."""
+        Each factory keeps its own secant history of l1 (a predictor for the Newton), as a shot does."""
+        p = np.ascontiguousarray(p, dtype=float).ravel()
         K = len(p)
-        ps = [float(v) for v in p]
-        phi2 = self.phi * self.phi
-        tol = min(1e-10, max(1e-14, 1e-4 * self.rtol))
-        mus = [float(v) for v in self.springs.mu[:, 0]]
-        jls = [float(v) for v in self.springs.jlim[:, 0]]
-        n_eq = self.springs.eq
-        nb = self.material.n_branches
-        field = self.field
-        zero_field = nb == 0 or (not np.any(field.zeta1) and not np.any(field.zeta2))
-        ones = [(mus[i], jls[i], 1.0, 1.0) for i in range(len(mus))]
-        # per trajectory, the last two inversions (X, l1): a secant predictor saves a Newton iteration
-        hist = [[] for _ in range(K)]
-        pi = math.pi
+        args = self._kernel_args()
+        tol = self._l1_tol()
+        hist, nhist = np.zeros((K, 2, 2)), np.zeros(K, dtype=np.int64)
+        n_spr = len(args[0])
+        r1, r2, zv = np.empty(n_spr), np.empty(n_spr), np.empty(max(args[4].shape[2], 1))
 
         def rhs(X, y):
-            if zero_field:
-                springs = ones
-            else:
-                z1, z2 = field.at_scalar(X)
-                springs = ones[:n_eq] + [(mus[n_eq + b], jls[n_eq + b], math.exp(-2.0 * z1[b]),
-                                          math.exp(-2.0 * z2[b])) for b in range(nb)]
-            out = [0.0] * (5 * K)
-            for k in range(K):
-                x, th, T = y[k], y[2 * K + k], y[3 * K + k]
-                l2 = x / X
-                if not (l2 > 0.0 and T > 0.0):
-                    raise ShootingFailure("slack or folded-back trajectory (T <= 0 or x <= 0)")
-                w = T / X
-                h = hist[k]
-                if len(h) == 2 and abs(h[1][0] - h[0][0]) > 1e-3 * abs(X - h[1][0]):
-                    (xa, la), (xb, lb) = h
-                    l1 = lb + (lb - la) * ((X - xb) / (xb - xa))
-                    if abs(l1 - lb) > 0.2 * lb:
-                        l1 = lb
-                elif h:
-                    l1 = h[-1][1]
-                else:
-                    l1 = l2
-                q2 = l2 * l2
-                good = None
-                for _it in range(60):
-                    q1 = l1 * l1
-                    S1 = S2 = H11 = 0.0
-                    locked = False
-                    for mu, jl, r1, r2 in springs:  # Gent springs (paper 2.10, 2.11)
-                        a1, a2 = q1 * r1, q2 * r2
-                        c = 1.0 / (a1 * a2)
-                        g = 1.0 - (a1 + a2 + c - 3.0) / jl
-                        if g <= 0.0:
-                            locked = True
-                            break
-                        m = mu / g
-                        d1 = a1 - c
-                        S1 += m * d1
-                        S2 += m * (a2 - c)
-                        H11 += 2.0 * m * (a1 + c + d1 * d1 / (jl * g))
-                    if locked:  # past the Gent lock: back towards the last admissible iterate
-                        l1 = 0.8 * l1 if good is None else 0.5 * (l1 + good)
-                        continue
-                    el = phi2 * q1 * q2
-                    S1 -= el
-                    S2 -= el
-                    fp = (H11 - 2.0 * el - S1) / q1
-                    if not fp > 0.0:
-                        raise ShootingFailure("sigma1/l1 not increasing in l1 (loss of ellipticity)")
-                    step = (w - S1 / l1) / fp
-                    cap = 0.2 * l1
-                    step = cap if step > cap else (-cap if step < -cap else step)
-                    if abs(step) < tol * l1:
-                        break
-                    good = l1
-                    l1 += step
-                else:
-                    raise ShootingFailure("no l1 for the meridional force")
-                if not h or X != h[-1][0]:
-                    h.append((X, l1))
-                    if len(h) > 2:
-                        del h[0]
-                c, s = math.cos(th), math.sin(th)
-                out[k] = l1 * c
-                out[K + k] = -l1 * s
-                out[2 * K + k] = (ps[k] * x * l1 - S2 * s / l2) / T
-                out[3 * K + k] = S2 * c / l2
-                out[4 * K + k] = pi * x * x * l1 * s
+            out = np.empty(5 * K)
+            status = kern.shape_rhs(float(X), np.ascontiguousarray(y, dtype=float), p, args[0], args[1], args[2],
+                                    args[3], args[4], args[5], args[6], tol, hist, nhist, r1, r2, zv, out)
+            if status != kern.OK:
+                raise ShootingFailure(kern.MESSAGES[status])
             self.nfev += 1
-            return np.array(out)
+            return out
 
         return rhs
 
     def shoot(self, lam, p, dense: bool = False) -> Shot:
-        """Integrate the stacked trajectories (lam_k, p_k) from X = eps to 1."""
+        """Integrate the stacked trajectories (lam_k, p_k) from X = eps to 1 (one compiled DOP853 run,
+        shooting_kernels.shoot_dop853)."""
         lam = np.atleast_1d(np.asarray(lam, dtype=float))
-        p = np.atleast_1d(np.asarray(p, dtype=float)) * np.ones_like(lam)
-        y0 = self.pole_start(lam, p).ravel()
-        rhs = self.rhs_factory(p)
+        p = np.ascontiguousarray(np.atleast_1d(np.asarray(p, dtype=float)) * np.ones_like(lam))
         self.shots += 1
-        try:
-            with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-                sol = solve_ivp(rhs, (self.eps, 1.0), y0, method=self.method, rtol=self.rtol, atol=self.atol,
-                                dense_output=dense)
-        except (ShootingFailure, FloatingPointError, ValueError) as exc:
-            raise ShootingFailure(str(exc)) from exc
-        if sol.status != 0 or not np.all(np.isfinite(sol.y[:, -1])):
-            raise ShootingFailure(f"integration failed: {sol.message}")
-        yend = sol.y[:, -1].reshape(5, len(lam))
-        return Shot(yend[0], yend[1], yend[4], sol.nfev, sol.sol if dense else None)
+        status, y, nfev, steps, ts, y_old, F = kern.shoot_dop853(
+            lam, p, self.eps, 1.0, self.rtol, self.atol, *self._kernel_args(), self._l1_tol(), dense,
+            kern.DOP853_A, kern.DOP853_B, kern.DOP853_C, kern.DOP853_E3, kern.DOP853_E5, kern.DOP853_D)
+        self.nfev += nfev
+        if status != kern.OK:
+            raise ShootingFailure(kern.MESSAGES[status])
+        yend = y.reshape(5, len(lam))
+        sol = DenseShot(ts[: steps + 1], y_old[:steps], F[:steps]) if dense else None
+        return Shot(yend[0], yend[1], yend[4], nfev, sol)
+
+    def node_stretches(self, eq: "Equilibrium", X) -> tuple[np.ndarray, np.ndarray]:
+        """l1, l2 of an equilibrium at the points X (the compiled ``fields``: what the dashpot rates need)."""
+        sol = eq.sol
+        return kern.node_stretches(sol.ts, sol.y_old, sol.F, len(sol.y_old), np.asarray(eq.weights, dtype=float),
+                                   np.ascontiguousarray(X, dtype=float), self.eps, float(eq.lam),
+                                   *self._kernel_args(), 1e-13)
 
     # ------------------------------------------------------------------ fields along X
     def profile(self, lam: float, p: float, X) -> dict:
@@ -394,80 +358,37 @@ class Equilibrium:
     weights: tuple = (1.0,)  # the equilibrium's trajectory as a combination of the stacked ones
 
 
-def _newton(shooter: Shooter, lam, p, free, extra=None, tol=None, max_iter=30, step_cap=0.1, dense=False,
-            linear_finish=False, max_halvings=20):
-    """Newton on the clamp residual x(1) - 1 (and ``extra(V, p)`` when two unknowns are free).
+def _newton(shooter: Shooter, lam, p, free, gas: FixedAir | None = None, tol=None, max_iter=30, step_cap=0.1,
+            dense=False, linear_finish=False, max_halvings=20):
+    """Newton on the clamp residual x(1) - 1 (and the gas law of ``gas`` when both unknowns are free), compiled
+    (shooting_kernels.newton_shots).
 
     ``free``: "lam", "p" or "lam,p". The Jacobian is a forward difference with the perturbed trajectories
     integrated together with the base one (shared steps). Steps are capped (relative ``step_cap`` in lam
-    and in p), and halved when a trajectory fails. ``dense`` keeps the dense output (for ``fields``).
+    and in p), and halved when a trajectory fails or the residual more than doubles. ``dense`` keeps the
+    dense output (for ``fields``). Below ~10 rtol a residual that no longer falls by 4 is the integration's
+    noise (a new step sequence changes x(1) by ~rtol): the iteration stops there.
 
     ``linear_finish``: when the Newton step d is so small that the residual after it, O(|d|^2), is below
     ``tol``, take the step without another shot: the state at u + d is the stacked trajectories' linear
     combination y_0 + sum_k (y_k - y_0) d_k / h_k (the same finite-difference sensitivities as the Jacobian)."""
     tol = max(2e-14, 1e-3 * shooter.rtol) if tol is None else tol
-    names = free.split(",")
-    u = np.array([lam if n == "lam" else p for n in names], dtype=float)
-    shots0 = shooter.shots
-
-    def unpack(u):
-        d = dict(zip(names, u))
-        return d.get("lam", lam), d.get("p", p)
-
-    def evaluate(u, with_jac=True):
-        la, pa = unpack(u)
-        h = [1e-7 * max(1.0, abs(v)) for v in u]
-        lams, ps = [la], [pa]
-        if with_jac:
-            for k, n in enumerate(names):
-                lams.append(la + (h[k] if n == "lam" else 0.0))
-                ps.append(pa + (h[k] if n == "p" else 0.0))
-        shot = shooter.shoot(lams, ps, dense=dense)
-        P = np.array(ps)
-        r = [shot.x1 - 1.0]
-        if extra is not None:
-            r.append(extra(shot.V, P))
-        R = np.array(r)  # (n_res, K)
-        J = (R[:, 1:] - R[:, :1]) / np.array(h)[None, :] if with_jac else None
-        shot = replace(shot, h=np.array(h))
-        return R[:, 0], J, shot
-
-    r, J, shot = evaluate(u)
-    tiny = False  # the last step was at roundoff level, or the residual stalled at the integration's noise
-    for it in range(max_iter):
-        if np.max(np.abs(r)) < tol or tiny:
-            la, pa = unpack(u)
-            return Equilibrium(float(la), float(pa), float(shot.V[0]), float(-shot.z1[0]), shooter.phi, it,
-                               shooter.shots - shots0, shooter.nfev, shot.sol, (1.0,) + (0.0,) * len(names))
-        try:
-            d = np.linalg.solve(J, -r)
-        except np.linalg.LinAlgError as exc:
-            raise ShootingFailure("singular shooting Jacobian (a fold)") from exc
-        if linear_finish and float(np.max(np.abs(d) / np.maximum(np.abs(u), 1.0))) ** 2 < tol:
-            w = d / shot.h
-            weights = (1.0 - float(np.sum(w)),) + tuple(float(v) for v in w)
-            la, pa = unpack(u + d)
-            return Equilibrium(float(la), float(pa), float(np.dot(weights, shot.V)), float(-np.dot(weights, shot.z1)),
-                               shooter.phi, it + 1, shooter.shots - shots0, shooter.nfev, shot.sol, weights)
-        cap = step_cap * np.maximum(np.abs(u), 1.0)
-        scale = min(1.0, float(np.min(cap / np.maximum(np.abs(d), 1e-300))))
-        d = d * scale
-        for _ in range(max_halvings):
-            try:
-                r_new, J_new, shot_new = evaluate(u + d)
-            except ShootingFailure:
-                d = 0.5 * d
-                continue
-            if np.max(np.abs(r_new)) < 2.0 * np.max(np.abs(r)) + tol or scale < 1.0:
-                break
-            d = 0.5 * d
-        else:
-            raise ShootingFailure("Newton: no admissible step")
-        # a new step sequence changes x(1) by ~ rtol: below ~ 10 rtol a residual that no longer falls is noise
-        stalled = np.max(np.abs(r_new)) > 0.25 * np.max(np.abs(r)) and np.max(np.abs(r_new)) < 10 * shooter.rtol
-        tiny = bool(np.all(np.abs(d) < 1e-13 * np.maximum(np.abs(u), 1.0))) or bool(stalled)
-        u, r, J, shot = u + d, r_new, J_new, shot_new
-    raise ShootingFailure(f"Newton did not converge (residual {np.max(np.abs(r)):.2e})")
+    mode = {"lam": kern.FREE_LAM, "p": kern.FREE_P, "lam,p": kern.FREE_LAM_P}[free]
+    u = np.array([lam, p] if mode == kern.FREE_LAM_P else [lam if mode == kern.FREE_LAM else p], dtype=float)
+    g = np.array([gas.p_atm, gas.chamber_volume, gas.kappa, gas.content] if gas is not None else [0.0] * 4)
+    status, it, u, V, z, weights, shots, nfev, steps, ts, y_old, F = kern.newton_shots(
+        mode, u, float(lam), float(p), g, float(tol), int(max_iter), float(step_cap), bool(linear_finish),
+        int(max_halvings), shooter.eps, shooter.rtol, shooter.atol, *shooter._kernel_args(), shooter._l1_tol(),
+        bool(dense), kern.DOP853_A, kern.DOP853_B, kern.DOP853_C, kern.DOP853_E3, kern.DOP853_E5, kern.DOP853_D)
+    shooter.shots += shots
+    shooter.nfev += nfev
+    if status != kern.OK:
+        raise ShootingFailure(kern.MESSAGES[status])
+    la = u[0] if mode != kern.FREE_P else lam
+    pa = u[0] if mode == kern.FREE_P else (u[1] if mode == kern.FREE_LAM_P else p)
+    sol = DenseShot(ts[: steps + 1], y_old[:steps], F[:steps]) if dense else None
+    return Equilibrium(float(la), float(pa), float(V), float(-z), shooter.phi, int(it), int(shots), shooter.nfev, sol,
+                       tuple(float(w) for w in weights))
 
 
 def pressure_at_stretch(shooter: Shooter, lam: float, p_guess: float, **kw) -> Equilibrium:
@@ -482,12 +403,7 @@ def stretch_at_pressure(shooter: Shooter, p: float, lam_guess: float, **kw) -> E
 
 def fixed_air(shooter: Shooter, gas: FixedAir, lam_guess: float, p_guess: float, **kw) -> Equilibrium:
     """Fixed amount of air: (lam, p) from x(1) = 1 and (p + p_atm)(V + Vc)^kappa = C (paper 2.19)."""
-    C = gas.content
-
-    def law(Vs, P):
-        return ((P + gas.p_atm) * (Vs + gas.chamber_volume) ** gas.kappa - C) / C
-
-    return _newton(shooter, lam_guess, p_guess, "lam,p", extra=law, **kw)
+    return _newton(shooter, lam_guess, p_guess, "lam,p", gas=gas, **kw)
 
 
 # ====================================================================== p-V curves
@@ -693,11 +609,19 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
     counters = {"rhs": 0}
 
     def predict(t):
-        ts = np.array([h[0] for h in hist])
-        if len(ts) == 1 or np.ptp(ts) < 1e-12:
+        """(lam, p) at t from the interpolating polynomial (Lagrange form) through the last accepted solves."""
+        ts = [h[0] for h in hist]
+        if len(ts) == 1 or max(ts) - min(ts) < 1e-12:
             return hist[-1][1], hist[-1][2]
-        c = np.polyfit(ts - ts[-1], np.array([[h[1], h[2]] for h in hist]), min(len(ts) - 1, 2))
-        return tuple(np.polyval(c[:, j], t - ts[-1]) for j in range(2))
+        lam_p = [0.0, 0.0]
+        for i, (ti, li, pi_) in enumerate(hist):
+            w = 1.0
+            for j, tj in enumerate(ts):
+                if j != i:
+                    w *= (t - tj) / (ti - tj)
+            lam_p[0] += w * li
+            lam_p[1] += w * pi_
+        return lam_p[0], lam_p[1]
 
     def split(zeta):
         return zeta[: nb * M].reshape(nb, M), zeta[nb * M:].reshape(nb, M)
@@ -717,8 +641,8 @@ def run_transient(material: Material, p0: float, chamber_volume: float, phi: flo
         counters["rhs"] += 1
         e = equilibrium(t, zeta)
         z1, z2 = split(zeta)
-        f = sh.fields(e, nodes)
-        resp = response(material, f["l1"], f["l2"], z1, z2, sh.phi)
+        l1, l2 = sh.node_stretches(e, nodes)
+        resp = response(material, l1, l2, z1, z2, sh.phi)
         r1, r2 = dashpot_rates(material, resp)
         return np.concatenate([r1.ravel(), r2.ravel()]), e
 
