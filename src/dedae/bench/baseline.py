@@ -114,6 +114,11 @@ S1_TIMES = (0.1, 0.2, 1.0, 2.0, 5.0, 10.0)
 SHOOTING_LADDER = ((13, 1e-5), (20, 1e-5), (27, 1e-6), (40, 1e-6), (60, 1e-7), (80, 1e-8))
 #: the project's ladder: ``numerics.accuracy`` (N and rtol picked by the error model, docs/numerics.md)
 DAE_ACCURACIES = (1e-3, 1e-4, 1e-5, 1e-6)
+#: the project's settings tuned as the shooting's are: (cells, rtol, numerics.extrapolation) reaching each error in
+#: the least time on S1 (from a scan of N = 20 ... 200 and rtol 1e-4 ... 1e-8; the accuracy model's picks are
+#: safe for every scene, so on S1 they are slower than needed)
+DAE_TUNED = ((60, 1e-5, "none"), (20, 1e-5, "richardson"), (40, 1e-5, "richardson"), (60, 1e-7, "richardson"),
+             (80, 1e-8, "richardson"))
 
 
 @dataclass(frozen=True)
@@ -152,8 +157,9 @@ def shooting_method(ladder=SHOOTING_LADDER, name: str = "shooting (compiled)") -
     return Method(name, tuple(ladder), run)
 
 
-def dae_method(accuracies=DAE_ACCURACIES, name: str = "dedae") -> Method:
-    """The project on S1 through the user's path: ``numerics.accuracy`` picks N and rtol (bench.scene, measure)."""
+def dae_method(accuracies=DAE_ACCURACIES, name: str = "dedae (numerics.accuracy)") -> Method:
+    """The project on S1 through the user's path: ``numerics.accuracy`` picks N, rtol and whether to extrapolate
+    (bench.scene, measure); ``resolution`` is the coarse grid of an extrapolated pair."""
     def run(accuracy):
         sc = bench.scene("S1", accuracy=accuracy, outputs=[0.0, *S1_TIMES])
         m = bench.measure(sc)
@@ -162,6 +168,20 @@ def dae_method(accuracies=DAE_ACCURACIES, name: str = "dedae") -> Method:
         return sc.grid.cells, sc.rtol, m["V"][1:], m["wall_s"]
 
     return Method(name, tuple(accuracies), run)
+
+
+def dae_tuned_method(settings=DAE_TUNED, name: str = "dedae (tuned)") -> Method:
+    """The project on S1 at explicit (cells, rtol, extrapolation): its settings picked per error as the shooting's
+    ladder is; ``resolution`` is the coarse grid of an extrapolated pair."""
+    def run(setting):
+        cells, rtol, extrapolation = setting
+        sc = bench.scene("S1", cells, rtol, extrapolation=extrapolation, outputs=[0.0, *S1_TIMES])
+        m = bench.measure(sc)
+        if m["status"] != "complete" or len(m["V"]) != len(S1_TIMES) + 1:
+            raise RuntimeError(f"dedae S1 run {setting}: {m['status']}")
+        return cells, rtol, m["V"][1:], m["wall_s"]
+
+    return Method(name, tuple(settings), run)
 
 
 def reference_at(ref: dict, times=S1_TIMES) -> np.ndarray:
@@ -530,7 +550,7 @@ def run(outdir: Path, quick: bool = False, s1_whole: tuple | None = None) -> lis
         if quick:
             methods = [shooting_method(SHOOTING_LADDER[:1] + SHOOTING_LADDER[2:3]), dae_method(DAE_ACCURACIES[:2])]
         else:
-            methods = [shooting_method(), dae_method()]
+            methods = [shooting_method(), dae_method(), dae_tuned_method()]
         points = s1_work_precision(methods, s1_whole[0], repeats=1 if quick else 3)
         with open(out / "baseline_s1_times.csv", "w", newline="") as fh:
             wr = csv.writer(fh)

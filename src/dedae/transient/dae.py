@@ -29,6 +29,14 @@ from dedae.model.material import dashpot_rates
 #: the length against which IDA measures the error of a node coordinate: the clamp radius (the length unit)
 POSITION_SCALE = 1.0
 
+#: Systems up to this many states (80 cells of one branch under fixed air) are solved dense: IDA's linear solver
+#: under ``numerics.linear_solver: auto`` and the arclength leg's bordered systems; larger ones sparse.
+#: SuperLU_MT's set-up costs about 9 ms per Jacobian whatever the size, dense LU grows as n^3: S1 at rtol 1e-6
+#: took 0.45 s dense against 1.10 s sparse at 40 cells (161 states), 0.74 against 1.15 at 80, 0.70-0.97
+#: against 1.05-1.09 at 100 (one load to the next), 1.35 against 1.09 s at 140 and 1.73 against 1.13 s at 160
+#: (fastest of 3, load average 2-3, cpu time alike; docs/numerics.md, Speed)
+DENSE_MAX_STATES = 330
+
 
 @dataclass(frozen=True)
 class Layout:
@@ -124,7 +132,7 @@ class DashpotPush:
     Jacobian's algebraic rows and columns at cj = 0), ``push`` E_zeta r + E_t (how the dashpots' rates and the
     voltage's ramp move the balance), ``rates`` r (zeta1 then zeta2, the differential states' order)."""
 
-    stiffness: sp.csc_matrix
+    stiffness: sp.csc_matrix | np.ndarray  # dense when asked for (dashpot_push)
     push: np.ndarray
     rates: np.ndarray
 
@@ -145,6 +153,7 @@ class BalloonDAE:
         self._rate_factor = 1.0 / (3.0 * self.eta[:, 0])  # d zeta/dt = (s_i - s_j / 2) / (3 eta) (paper 2.12-2.14)
         self._build_pattern()
         self._dense_index = None  # flat positions of the CSC values in a dense array (jacobian_dense)
+        self._dense_work = None  # dashpot_push's dense Jacobian
 
     # ------------------------------------------------------------------ state helpers
     def split(self, y):
@@ -282,20 +291,31 @@ class BalloonDAE:
         return J
 
     # ------------------------------------------------------------------ consistent start
-    def dashpot_push(self, t, y) -> "DashpotPush":
+    def dashpot_push(self, t, y, dense: bool = False) -> "DashpotPush":
         """d/dt of the algebraic rows at (t, y) along the dashpots' rates: E_a a' + push = 0 gives the algebraic
-        derivatives (:meth:`consistent_yp`), and [E_a, push] is the arclength leg's system (transient/fold.py)."""
+        derivatives (:meth:`consistent_yp`), and [E_a, push] is the arclength leg's system (transient/fold.py).
+        ``dense``: the stiffness as a dense array (small systems: no sparse matrix built and sliced per call)."""
         L = self.layout
         mem = self.membrane
         q = self.split(y)[0]
         ct, _ = self._evaluate(t, y, hessian=False)
         r1, r2 = dashpot_rates(mem.material, ct.resp)
         rates = np.concatenate([r1.ravel(), r2.ravel()])
-        Ja = self.jacobian_matrix(t, y, 0.0).tocsr()[L.algebraic]
-        push = Ja[:, np.r_[L.zeta1, L.zeta2]] @ rates
+        if dense:
+            if self._dense_work is None:
+                self._dense_work = np.empty((L.size, L.size))
+                self._algebraic_idx, self._differential_idx = L.algebraic, np.r_[L.zeta1, L.zeta2]
+            self.jacobian_dense(t, y, 0.0, self._dense_work)
+            Ja = self._dense_work[self._algebraic_idx]
+            push = Ja[:, self._differential_idx] @ rates
+            stiffness = Ja[:, self._algebraic_idx]
+        else:
+            Ja = self.jacobian_matrix(t, y, 0.0).tocsr()[L.algebraic]
+            push = Ja[:, np.r_[L.zeta1, L.zeta2]] @ rates
+            stiffness = Ja[:, L.algebraic].tocsc()
         # explicit time dependence only through phi(t), in the force rows (the first n_shape algebraic ones)
         push[: L.n_shape] += mem.electric_gradient(q, self.voltage(t)) * self.voltage.rate_at(t)
-        return DashpotPush(stiffness=Ja[:, L.algebraic].tocsc(), push=push, rates=rates)
+        return DashpotPush(stiffness=stiffness, push=push, rates=rates)
 
     def consistent_yp(self, t, y) -> np.ndarray:
         """yp with the dashpot rates and the algebraic derivatives from d/dt of the algebraic equations."""

@@ -25,7 +25,7 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import brentq
 
 from dedae.model.material import InadmissibleState
-from dedae.transient.dae import BalloonDAE
+from dedae.transient.dae import DENSE_MAX_STATES, BalloonDAE
 
 #: the Newton correction's rate per unit arclength: drift off E = 0 decays like exp(-RELAX s / leg length)
 RELAX = 20.0
@@ -93,7 +93,8 @@ class ArclengthLeg:
         if not np.all(np.isfinite(res)):
             raise InadmissibleState("Gent lock or non-positive stretch on the arclength leg")
         E = res[alg]
-        d = dae.dashpot_push(t, y)
+        dense = L.size <= DENSE_MAX_STATES
+        d = dae.dashpot_push(t, y, dense=dense)
         r, Jaa, b = d.rates, d.stiffness, d.push
         na = len(alg)
         if self.orient is None:
@@ -101,12 +102,20 @@ class ArclengthLeg:
             row[-1] = 1.0
         else:
             row = self.orient
-        A = sp.bmat([[Jaa, sp.csc_matrix(b[:, None])], [sp.csr_matrix(row[None, :na]), sp.csr_matrix([[row[na]]])]], format="csc")
-        lu = spla.splu(A)
-        rhs = np.zeros(na + 1)
-        rhs[-1] = 1.0
-        ta = lu.solve(rhs)
-        corr = lu.solve(np.concatenate([-E, [0.0]]))
+        rhs = np.zeros((na + 1, 2))
+        rhs[-1, 0] = 1.0
+        rhs[:na, 1] = -E
+        if dense:  # small systems: one LAPACK solve for both right-hand sides (the sparse path is Python-bound)
+            A = np.empty((na + 1, na + 1))
+            A[:na, :na] = Jaa
+            A[:na, na] = b
+            A[na] = row
+            sol = np.linalg.solve(A, rhs)
+        else:
+            A = sp.bmat([[Jaa, sp.csc_matrix(b[:, None])], [sp.csr_matrix(row[None, :na]), sp.csr_matrix([[row[na]]])]],
+                        format="csc")
+            sol = spla.splu(A).solve(rhs)
+        ta, corr = sol[:, 0].copy(), sol[:, 1].copy()
         norm = np.sqrt(ta[-1] ** 2 + float(self.w @ ta[:n_s] ** 2))
         ta /= norm
         self.orient = ta

@@ -15,7 +15,7 @@ import numpy as np
 
 from dedae.model.material import InadmissibleState
 from dedae.static.continuation import fold_by_extrapolation
-from dedae.transient.dae import BalloonDAE
+from dedae.transient.dae import DENSE_MAX_STATES, BalloonDAE
 from dedae.transient.events import DIRECTIONS, N_EVENTS, EventSettings, event_values
 from dedae.transient.step_growth import apply_step_growth
 
@@ -100,14 +100,6 @@ class Step:
     @property
     def at_event(self) -> bool:
         return self.status == 2
-
-
-#: ``numerics.linear_solver: auto``: SUNDIALS' dense LU up to this many states (80 cells of one branch under fixed
-#: air), SuperLU_MT above. SuperLU_MT's set-up costs about 9 ms per Jacobian whatever the size, dense LU grows as
-#: n^3: S1 at rtol 1e-6 took 0.45 s dense against 1.10 s sparse at 40 cells (161 states), 0.74 against 1.15 at
-#: 80, 0.70-0.97 against 1.05-1.09 at 100 (one load to the next), 1.35 against 1.09 s at 140 and 1.73 against
-#: 1.13 s at 160 (fastest of 3, load average 2-3, cpu time alike; docs/numerics.md, Speed)
-DENSE_MAX_STATES = 330
 
 
 def linear_solver_for(choice: str, dae: BalloonDAE) -> str:
