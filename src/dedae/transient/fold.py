@@ -11,8 +11,13 @@ zeta' = r(q, zeta) (paper 2.12-2.14) the leg integrates the ODE
 a = (q, p) the algebraic unknowns and |.|_M the reference-area weighted mean square. (a_s, t_s) is the null vector
 of the rectangular Jacobian [E_a, E_zeta r + E_t], which has full rank at a fold (E_a is singular there, the
 dashpots' push is not in its range), so the tangent is regular. The fold is the zero of t_s (falling), found by
-root finding on the integrator's dense output, i.e. to the integration tolerance; a small drift off E = 0 is
-pulled back by a Newton correction term in the right-hand side (its rate ``RELAX`` per unit arclength).
+root finding on the integrator's dense output, i.e. to the integration tolerance. The leg stays on E = 0: a
+Newton correction term in the right-hand side (its rate ``RELAX`` per unit arclength) pulls a drift back within
+a step, and each step's end is projected onto E = 0 (:func:`project_onto_equilibrium`: Newton in the hyperplane
+normal to the tangent, regular at the fold), so that the error of the integrator does not accumulate along a
+soft mode. Without the projection, next to slack (docs/numerics.md, snap counts under refinement) the leg drifted
+up to 6e-3 in the node positions off E = 0 along the soft mode (the indicator there 0.04), found E_a singular at
+that off-equilibrium state and recorded a fold that the equilibrium does not have.
 """
 
 from __future__ import annotations
@@ -38,6 +43,10 @@ RELAX = 20.0
 #: A monotone fall (the approach to slack) is not held back.
 INDICATOR_CHANGE = 0.25
 INDICATOR_FLOOR = 1e-3
+#: a step's end is projected onto E = 0 until the Newton correction is this fraction of the integrator's error
+#: weight (atol + rtol |Y|, RMS); PROJECTION_ITERATIONS at most (a correction that does not shrink is dropped)
+PROJECTION_TOL = 1e-2
+PROJECTION_ITERATIONS = 4
 
 
 @dataclass(frozen=True)
@@ -196,7 +205,8 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
     crossed = _safe(lambda s, Y: float(np.min(np.where(v0 != 0, state_values(float(Y[-1]), Y[:-1]) * v0, 1.0))))
     events = ((fold, -1, "fold"), (recovered, 1, "recovered"), (stop, 1, "stop"), (crossed, -1, "event"))
     guard = _safe(watch.accept, fallback=True)
-    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events, guard)
+    reason, s_end, message, path = _integrate(rhs, Y0, s_max, rtol, atol, events, guard,
+                                              lambda Y: project_onto_equilibrium(leg, Y, rtol, atol))
     if not path.pieces:
         return LegEnd("failed", t0, np.asarray(y0, dtype=float), np.zeros(len(Y0) - 1), 0.0, t0,
                       np.asarray(y0, dtype=float), None, 0.0, leg.evaluations, message)
@@ -210,6 +220,27 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
     return LegEnd(reason, float(Y[-1]), np.array(Y[:-1]), dY[:-1], float(dY[-1]), float(Yb[-1]), np.array(Yb[:-1]),
                   path, s_end, leg.evaluations, message)
 
+
+
+def project_onto_equilibrium(leg: ArclengthLeg, Y, rtol: float, atol: float) -> np.ndarray:
+    """Y moved onto the DAE's algebraic rows E = 0 by Newton's corrections in the hyperplane normal to the leg's
+    tangent (the correction of :meth:`ArclengthLeg.tangent`, bordered by the tangent row, so regular at a fold;
+    it moves t and the dashpots with the shape, as that system does), until the correction's RMS, weighted by
+    the integrator's atol + rtol |Y|, is below PROJECTION_TOL. Y unchanged where a correction cannot be
+    evaluated or does not shrink (the integrator's own state then stands)."""
+    Y_p, size = np.array(Y, dtype=float), np.inf
+    for _ in range(PROJECTION_ITERATIONS):
+        try:
+            correction = leg.tangent(Y_p)[1]
+        except (InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+            return np.array(Y, dtype=float)
+        new_size = float(np.sqrt(np.mean((correction / (atol + rtol * np.abs(Y_p))) ** 2)))
+        if not new_size < size:
+            return np.array(Y, dtype=float)
+        Y_p, size = Y_p + correction, new_size
+        if size <= PROJECTION_TOL:
+            break
+    return Y_p
 
 
 def bracketed_root(f, a: float, b: float) -> float:
@@ -234,10 +265,11 @@ def _safe(fn, fallback=np.nan):
     return value
 
 
-def _integrate(rhs, Y0, s_max, rtol, atol, events, accept=None):
+def _integrate(rhs, Y0, s_max, rtol, atol, events, accept=None, project=None):
     """RK45 in s from 0, step by step, to the first root of ``events`` ((function, direction, name), located by
     Brent on the step's dense output) or s_max: (reason, s_end, message, path). ``accept(Y_old, Y_new)``: a
-    step it refuses is taken again with a quarter of its length."""
+    step it refuses is taken again with a quarter of its length. ``project(Y)``: each accepted step's end
+    without a root is replaced by it and the integrator restarted there (with its proposed next step)."""
     path = _Path()
     solver = _rk(rhs, 0.0, Y0, s_max, rtol, atol, None)
     g_prev = [fn(0.0, Y0) for fn, _, _ in events]
@@ -280,6 +312,12 @@ def _integrate(rhs, Y0, s_max, rtol, atol, events, accept=None):
         if solver.status == "finished":
             s_end = solver.t
             break
+        if project is not None:
+            Y_p = project(solver.y)
+            if not np.array_equal(Y_p, solver.y):
+                h = min(float(getattr(solver, "h_abs", 0.0) or 0.0), s_max - solver.t) or None
+                solver = _rk(rhs, solver.t, Y_p, s_max, rtol, atol, h)
+                g_new = [fn(solver.t, Y_p) for fn, _, _ in events]
         g_prev = g_new
     return reason, s_end, message, path
 

@@ -134,3 +134,56 @@ def test_a_small_fold_pair_is_not_stepped_over_at_any_rtol():
         assert snap.data["G_after"] < snap.data["G_before"]
         t.append(snap.t)
     assert t[0] == pytest.approx(1.0075344, abs=2e-5) and t[1] == pytest.approx(1.0075344, abs=5e-6)
+
+
+# ----------------------------------------------------------------------------- the leg stays on the equilibrium
+
+def test_no_false_fold_before_slack_on_the_coarse_fig15_ramp():
+    """The ramp K = 0.5 at Vc = 275 on 40 cells (rtol 1e-6) near its slack state: the leg used to drift off the
+    equilibrium along the soft mode (up to 6e-3 in the node positions, the indicator 0.04 there), met a singular
+    Jacobian at that off-equilibrium state at t = 0.343085 and recorded a snap V 7.8674 -> 7.8707 that the
+    equilibrium does not make (at the fold's dashpots its state, V = 7.86702, is stable with indicator 0.036).
+    Projected onto the equilibrium at every step the leg has one snap, the fold of fig. 15, and ends at slack,
+    as at 50, 60, 80 cells and at rtol 1e-7 and 1e-8 (slack at t = 0.3463423, 0.3463425)."""
+    res = _run("fig15_ramp_K05_vc275", 40, 1e-6)
+    (snap,) = _snaps(res)
+    assert snap.t == pytest.approx(0.2716396, abs=2e-6)
+    assert snap.data["V_before"] == pytest.approx(4.2011, abs=1e-3)
+    assert res.status.startswith("stopped: slack")
+    (slack,) = [e for e in res.events if e.kind == "slack"]
+    assert slack.t == pytest.approx(0.346342, abs=5e-6)
+
+
+def test_the_leg_is_projected_onto_the_equilibrium():
+    """project_onto_equilibrium: a state moved off E = 0 (the shape perturbed by 1e-3) comes back to force
+    balance at Newton's accuracy and to the equilibrium it left, not along the soft mode elsewhere."""
+    from dedae.analyses.scene import scene_from
+    from dedae.analyses.inflation import inflate_scene
+    from dedae.discrete.membrane import Membrane
+    from dedae.transient.dae import BalloonDAE
+    from dedae.transient.fold import ArclengthLeg, project_onto_equilibrium
+    from dedae.analyses.recorder import zero_dashpots
+
+    scene = scene_from(load_config("fig15_ramp_K05_vc275", [("numerics.cells", 12)]))  # phi(0) = 0: inflated is balanced
+    mem = Membrane(scene.grid, scene.material)
+    inflated = inflate_scene(scene, mem)
+    dae = BalloonDAE(mem, inflated.gas, scene.voltage)
+    z1, z2 = zero_dashpots(mem)
+    y = dae.pack(inflated.q, z1, z2, float(inflated.gas.pressure(mem.volume(inflated.q))))
+    Y = np.concatenate([y, [0.0]])
+    leg = ArclengthLeg(dae)
+    n = mem.n
+    Y_off = Y.copy()
+    Y_off[:n] += 1e-3 * np.sin(np.arange(n))
+    res = np.zeros(len(y))
+    alg = dae.layout.algebraic
+
+    def residual(Yv):
+        dae.residual(float(Yv[-1]), Yv[:-1], np.zeros(len(y)), res)
+        return float(np.max(np.abs(res[alg])))
+
+    before = residual(Y_off)
+    Y_p = project_onto_equilibrium(leg, Y_off, 1e-6, 1e-8)
+    # measured: 0.108 -> 4.9e-15, back to within 8.2e-7 of the equilibrium (t moved by 1.1e-6 along the tangent)
+    assert before > 1e-2 and residual(Y_p) < 1e-12 * before
+    assert np.max(np.abs(Y_p[:n] - Y[:n])) < 1e-5
