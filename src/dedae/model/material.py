@@ -63,9 +63,16 @@ class Material:
         return len(self.branches)
 
     def branch_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """(shares, jlims) of the branches as float arrays: what the compiled response reads."""
-        return (np.array([b.share for b in self.branches], dtype=float),
-                np.array([b.jlim for b in self.branches], dtype=float))
+        """(shares, jlims) of the branches as float arrays: what the compiled response reads (built once per
+        material, read-only: the residual asks for them at every call)."""
+        cached = self.__dict__.get("_branch_arrays")
+        if cached is None:
+            shares = np.array([b.share for b in self.branches], dtype=float)
+            jlims = np.array([b.jlim for b in self.branches], dtype=float)
+            shares.flags.writeable = jlims.flags.writeable = False
+            cached = (shares, jlims)
+            object.__setattr__(self, "_branch_arrays", cached)  # a cache, not a field: eq and hash unchanged
+        return cached
 
     def short_time(self) -> "Material":
         """xi = 1 frozen: every spring sees l. Equal Jlim gives the hyperelastic membrane of modulus 1;
@@ -154,8 +161,10 @@ def response(material: Material, l1, l2, zeta1=None, zeta2=None, phi: float = 0.
     branch = np.empty((5 if second else 2, nb, n))
     _response_kernel(np.ascontiguousarray(l1).ravel(), np.ascontiguousarray(l2).ravel(), z1, z2,
                      float(material.k), float(material.jlim), shares, jlims, float(phi), second, point, branch)
-    pt = [v.reshape(shape) for v in point]
-    br = [v.reshape((nb,) + shape) for v in branch]
+    if len(shape) != 1:
+        point = point.reshape((point.shape[0],) + shape)
+        branch = branch.reshape((branch.shape[0], nb) + shape)
+    pt, br = point, branch
     if second:
         return PointResponse(pt[0], (pt[1], pt[2]), (pt[4], pt[5], pt[6]), (br[0], br[1]), (br[2], br[3], br[4]), pt[3])
     return PointResponse(pt[0], (pt[1], pt[2]), None, (br[0], br[1]), None, pt[3])
