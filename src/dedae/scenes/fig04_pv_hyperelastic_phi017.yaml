@@ -6,6 +6,7 @@ material: {k: 1, jlim: 270}
 air: {control: fixed, p0: 1.9, chamber_volume: 525}
 voltage: {program: constant, phi: 0.17}
 curve: {limit: short, p_max: 2.5, V_max: 150, points: 400}
-# N = 100 on the curves' grid (numerics.grading null: g = 3): fig. 5's seven equilibria within 1.2e-3 in V,
-# the fold pair near p = 1.4782 / 1.4789 resolved; the fold list (8 folds) is the same at 100, 200 and 400 cells.
-numerics: {cells: 100}
+# g = 5, N = 200 (finer than the curves' default g = 3, N = 100 in every cell): all ten folds, with the narrow
+# inner pair p = 1.478365 / 1.478347 at pole stretch 8.0-8.4 (shooting) that g = 3 resolves only from 450 cells
+# (docs/numerics.md, the inner fold pair at phi = 0.17).
+numerics: {cells: 200, grading: 5}

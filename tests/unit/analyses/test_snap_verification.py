@@ -5,8 +5,8 @@ the fold that never raises the potential. The verdict is in the event's data, th
 
 The scenes that snap at 40 cells (fig07_relax_fixed_vc500/1000/2000, fig07_relax_pressure_p080,
 fig09_constant_phi011_vc525 and fig12_ramp_K05_vc525 do not; default.yaml is fig09_constant_phi012_vc275 at 100
-cells). The ramps fig15_* snap a second time at 40 cells just before the slack state (V 7.867 -> 7.871, a jump of
-the coarse grid that 80 cells do not make); that snap is verified too."""
+cells). The ramp fig15_ramp_K1_vc275 snaps a second time at 40 cells just before the slack state (V 7.8677 ->
+7.8723, a fold of the coarse grid's equilibrium that 60 and 80 cells do not have); that snap is verified too."""
 
 import pytest
 import yaml
