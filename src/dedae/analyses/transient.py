@@ -131,7 +131,7 @@ class TransientRun:
             self.store(0.0, 0.0)  # the inflated balloon before the voltage is switched on
             try:
                 path = follow_voltage(EquilibriumProblem(self.mem, self.gas, 0.0, s.z1, s.z2), s.q, phi0,
-                                      V_max=scene.runaway_V)
+                                      V_max=scene.runaway_V, stop_at_slack=True)
             except (NoConvergence, InadmissibleState) as exc:
                 kind, status = no_landing(exc, scene, "at switch-on")
                 rec.events.append(Event(kind, 0.0, phi0, {"reason": str(exc)}))
@@ -141,6 +141,8 @@ class TransientRun:
                 rec.record_snap(0.0, snap.phi, snap.before, snap.after, s.z1, s.z2, snap.state_before,
                                 snap.state_after, path_snap_check(scene, path.problem, snap))
             s.p = float(self.gas.pressure(self.mem.volume(s.q)))
+            if path.slack:  # the tension is lost before phi(0+) is reached: the run ends where it is lost
+                return self.slack_at_switch_on(path.problem.phi)
         if scene.snap == "stop" and rec.events:
             self.store(0.0, phi0)
             if all(e.data.get("stage") == "inflation" for e in rec.events):
@@ -150,6 +152,16 @@ class TransientRun:
             self.store(0.0, phi0)
             s.next_output = 1
         return None
+
+    def slack_at_switch_on(self, phi: float) -> Result:
+        """The slack event at t = 0 at the voltage where the switch-on lost the meridional tension."""
+        s, spec = self.state, self.events[ev.SLACK]
+        ct = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, phi, self.settings, with_indicator=False)[2]
+        self.rec.events.append(Event(spec.kind(-1), 0.0, phi, {"X": spec.locate(ct.kin, ct.resp,
+                                                                                 self.scene.grid.X_mid),
+                                                                "stage": "switch-on"}))
+        self.store(0.0, phi)
+        return self.end(spec.stop_status)
 
     def run_segment(self) -> Result | None:
         """One IDA segment from the current state to its end; the Result if the run ends, None to go on."""

@@ -397,21 +397,27 @@ def fold_by_extrapolation(params, indicators) -> float:
 @dataclass(frozen=True)
 class VoltagePath:
     """The end of a followed voltage path: its state and problem, the snap-throughs met and the points
-    passed, each (phi, state dict, q)."""
+    passed, each (phi, state dict, q). ``slack`` is True when the path stopped early (at ``problem.phi``) on a
+    state that has lost its meridional tension: beyond it the model (no tension field) has no equilibrium to
+    follow."""
 
     q: np.ndarray
     snaps: list
     points: list
     problem: EquilibriumProblem
+    slack: bool = False
 
 
 def follow_voltage(problem: EquilibriumProblem, q0, phi_to: float, dphi: float = 0.01, dphi_min: float = 1e-7,
-                   on_point=None, jump_tol: float = 1e-3, V_max: float = 1e3) -> VoltagePath:
+                   on_point=None, jump_tol: float = 1e-3, V_max: float = 1e3,
+                   stop_at_slack: bool = False) -> VoltagePath:
     """Follow the stable equilibrium from (q0, problem.phi) to phi_to at frozen dashpots and fixed gas.
 
     Natural continuation with a tangent predictor and Newton; a step is accepted only if the state stays
     stable and close to the predictor. When steps shrink below dphi_min the fold is located from the
-    indicator's square-root law and the state lands by descent (a :class:`SnapThrough`)."""
+    indicator's square-root law and the state lands by descent (a :class:`SnapThrough`). With
+    ``stop_at_slack`` the path ends at the first slack state it meets (``VoltagePath.slack``): a slack state is
+    not stable in this model, so the steps would otherwise crawl on at dphi_min."""
     q = np.array(q0, dtype=float)
     phi = problem.phi
     sign = 1.0 if phi_to >= phi else -1.0
@@ -422,6 +428,8 @@ def follow_voltage(problem: EquilibriumProblem, q0, phi_to: float, dphi: float =
     points.append((phi, st, q.copy()))
     h = dphi
     while sign * (phi_to - phi) > 1e-14:
+        if stop_at_slack and st["slack"]:
+            return VoltagePath(q, snaps, points, problem, slack=True)
         h = min(h, abs(phi_to - phi))
         phi_new = phi + sign * h
         trial = problem.at(phi=phi_new)

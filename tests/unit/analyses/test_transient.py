@@ -212,6 +212,21 @@ def test_ramp_ends_slack_where_the_gauge_pressure_vanishes():
     assert np.min(res.cells["sigma1"][-1]) == pytest.approx(0.0, abs=1e-6)
 
 
+def test_a_switch_on_that_loses_the_tension_ends_slack_at_once():
+    """An uninflated membrane (p0 = 1e-300) in a nearly rigid chamber is slack (sigma1 = 0) before any voltage:
+    the switch-on ends the run there, with the slack event at t = 0, instead of crawling through slack states
+    (this run took about 150 s of landings at dphi_min before; a hypothesis example of the config fuzzer)."""
+    sc = make_scene({"numerics": {"cells": 10}, "time": {"t_end": 0.05, "outputs": 3}, "voltage": {"phi": 0.05},
+                     "air": {"control": "fixed", "p_atm": 342114.3414964202, "p0": 1e-300}})
+    res = run_transient(sc)
+    assert res.status.startswith("stopped: slack")
+    (event,) = res.events
+    assert (event.kind, event.t, event.data["stage"]) == ("slack", 0.0, "switch-on")
+    assert event.phi < sc.voltage.phi
+    assert res.solver.steps == 0
+    assert np.min(res.cells["sigma1"][-1]) <= 0.0
+
+
 def test_consistent_yp_keeps_the_algebraic_equations_satisfied_to_first_order():
     """d/dt of the algebraic residual along (yp, 1) vanishes: voltage ramp, fixed air, random dashpots."""
     mat = Material.paper(0.5)
