@@ -401,9 +401,10 @@ def snap_table(t_end: float = 0.33) -> list[str]:
         s0 = res.snaps[0]
         rows.append((f"shooting M = {m}, rtol 1e-7", s0.t, s0.V_before, s0.V_after, res.V[-1], wall))
     lines = ["", f"## S1 through the snap-through (t in [0, {t_end}])", "",
-             "The DAE stops at its indicator threshold and extrapolates the fold time; the shooting rejects steps "
-             "without an equilibrium until they are shorter than 1e-6: V before the jump depends on how close to "
-             "the fold each stops (V ~ sqrt(t* - t)); V after and V(t_end) do not.", "",
+             "The DAE leaves IDA near the fold for a pseudo-arclength leg and locates the fold where dt/ds falls "
+             "through zero; the shooting rejects steps without an equilibrium until they are shorter than 1e-6: "
+             "its V before the jump depends on how close to the fold it stops (V ~ sqrt(t* - t)); V after and "
+             "V(t_end) do not.", "",
              "| method | fold t | V before | V after | V(t_end) | wall s |", "|---|---|---|---|---|---|"]
     lines += [f"| {a} | {b:.6f} | {c:.5f} | {d:.5f} | {e:.5f} | {w:.2f} |" for a, b, c, d, e, w in rows]
     return lines
