@@ -19,6 +19,7 @@ from dedae.static.descent import descend
 from dedae.static.errors import NoConvergence
 from dedae.static.problem import EquilibriumProblem
 from dedae.static.snapcheck import SnapCheck, landing_tolerance, verify_voltage_snap
+from dedae.transient.events import SLACK, event_table
 
 
 def path_snap_check(scene, problem: EquilibriumProblem, snap) -> SnapCheck | None:
@@ -124,7 +125,8 @@ def _follow_path(scene, prob: EquilibriumProblem, q, rec: Recorder, rows: list, 
             observer.step(t, path[-1][0], len(rec.events))
 
         try:
-            followed = follow_voltage(prob, q, target, dphi=0.004, on_point=on_point, V_max=scene.runaway_V)
+            followed = follow_voltage(prob, q, target, dphi=0.004, on_point=on_point, V_max=scene.runaway_V,
+                                      stop_at_slack=True)
         except (NoConvergence, InadmissibleState) as exc:
             kind, status = no_landing(exc, scene)
             rec.events.append(Event(kind, rec.t[-1], prob.phi, {"reason": str(exc)}))
@@ -137,4 +139,17 @@ def _follow_path(scene, prob: EquilibriumProblem, q, rec: Recorder, rows: list, 
                 rec.events.append(Event("fold", _time_of(snap.fold.phi, seg), snap.fold.phi, snap.fold.as_row()))
         if scene.snap == "stop" and followed.snaps:
             return "stopped: snap_through"
+        if followed.slack:
+            return _slack(scene, prob, q, rec, _time_of(prob.phi, seg))
     return "complete"
+
+
+def _slack(scene, prob: EquilibriumProblem, q, rec: Recorder, t: float) -> str:
+    """The path met a state without meridional tension: the slack event there, and the run's status (the model
+    has no tension field, so the path cannot go on)."""
+    spec = event_table()[SLACK]
+    cells = prob.terms(q).cells
+    rec.events.append(Event(spec.name, t, prob.phi, {"X": spec.locate(cells.kin, cells.resp, scene.grid.X_mid)}))
+    if not (rec.t and rec.t[-1] == t):
+        rec.store(t, q, prob.zeta1, prob.zeta2, float(prob.gas.pressure(prob.membrane.volume(q))), prob.phi)
+    return spec.stop_status

@@ -227,6 +227,17 @@ def test_a_switch_on_that_loses_the_tension_ends_slack_at_once():
     assert np.min(res.cells["sigma1"][-1]) <= 0.0
 
 
+def test_a_quasistatic_path_that_loses_the_tension_ends_slack():
+    """The same membrane on a quasi-static path: the path ends at the slack state with the slack event (it used to
+    crawl for 150 s through slack states and report 'complete' at a balloon of V = -1.6e-8)."""
+    sc = make_scene({"analysis": "quasistatic", "numerics": {"cells": 10}, "time": {"t_end": 0.05, "outputs": 3},
+                     "voltage": {"phi": 0.05}, "air": {"control": "fixed", "p_atm": 342114.3414964202, "p0": 1e-300}})
+    res = run_quasistatic(sc)
+    assert res.status.startswith("stopped: slack")
+    assert [e.kind for e in res.events] == ["slack"]
+    assert np.min(res.cells["sigma1"][-1]) <= 0.0
+
+
 def test_consistent_yp_keeps_the_algebraic_equations_satisfied_to_first_order():
     """d/dt of the algebraic residual along (yp, 1) vanishes: voltage ramp, fixed air, random dashpots."""
     mat = Material.paper(0.5)
