@@ -84,7 +84,7 @@ def measure(sc: Scene) -> dict:
     crit = res.critical or {}
     m = {"wall_s": wall, "cpu_s": cpu, "steps": res.solver.steps, "nfev": res.solver.residual_evals,
          "njev": res.solver.jacobian_evals, "nevents": res.solver.extra.get("event_evals", 0),
-         "t": t, "V": V, "pole": pole, "status": res.status,
+         "linear_solver": res.solver.linear_solver, "t": t, "V": V, "pole": pole, "status": res.status,
          "snap_t": snaps[0].t if snaps else np.nan,
          "jump": (snaps[0].data["V_after"] - snaps[0].data["V_before"]) if snaps else np.nan,
          "crit_phi": float(crit.get("phi", np.nan)), "crit_t": float(crit.get("t", np.nan))}

@@ -51,6 +51,7 @@ from dedae.static.extrema import refine
 from dedae.static.newton import bordered_newton, newton, volume_constraint
 from dedae.static.problem import EquilibriumProblem
 from dedae.static.stability import indicator_exact
+from dedae.transient.dae import DENSE_MAX_STATES
 
 
 # ============================================================================ S3: the curve's numbers
@@ -211,7 +212,7 @@ def work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
         for rtol in rtols:
             m = measure(scene(name, n, rtol))
             e = errors(name, m, ref)
-            rows.append({"scene": name, "cells": n, "rtol": rtol, "solver": "sparse", "wall_s": m["wall_s"],
+            rows.append({"scene": name, "cells": n, "rtol": rtol, "solver": m["linear_solver"], "wall_s": m["wall_s"],
                          "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"], **e,
                          "status": m["status"]})
             log(f"  {name} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, {m['steps']} steps, err_V {e['err_V']:.2e}")
@@ -268,11 +269,12 @@ def _richardson_lines(rows, rich_rows, levels=(1e-3, 1e-4, 1e-5, 1e-6, 1e-7)) ->
 
 
 def solver_work_precision(ref, ns, rtols, log=print) -> list[dict]:
-    """S1's work-precision for the band and dense linear solvers (sparse: the main ladder). scikit-sundae 1.2
-    takes their Jacobian as an N x N array, and the gas-law row and column make the band full: O(N^2) memory and
-    O(N^3) factorisations, hence the shorter ladder."""
+    """S1's work-precision for each linear solver named (the main ladder runs ``auto``: dense up to
+    DENSE_MAX_STATES states, sparse above). scikit-sundae 1.2 takes the band and dense Jacobians as N x N arrays,
+    and the gas-law row and column make the band full: O(N^2) memory and O(N^3) factorisations, hence the shorter
+    ladder."""
     rows = []
-    for solver in ("band", "dense"):
+    for solver in ("sparse", "band", "dense"):
         for n in ns:
             for rtol in rtols:
                 m = measure(scene("S1", n, rtol, linear_solver=solver))
@@ -524,7 +526,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
         from dedae.bench import baseline as bench_baseline  # the paper's shooting method beside the DAE
 
         log("baseline: shooting against the DAE on S1 and S3")
-        s1_rows = [r for r in rows if r["scene"] == "S1" and r.get("solver", "sparse") == "sparse"]
+        s1_rows = [r for r in rows if r["scene"] == "S1"]  # the main ladder (numerics.linear_solver: auto)
         base_lines = bench_baseline.run(out, quick=quick,
                                         s1_whole=(refs["S1"], s1_rows) if "S1" in scenes else None)
     total = time.perf_counter() - t_start
@@ -594,10 +596,10 @@ def _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, tota
     if fig5 is not None:
         L += _fig5_lines(fig5)
     if solver_rows:
-        sparse = {(r["cells"], r["rtol"]): r for r in rows if r["scene"] == "S1" and r["solver"] == "sparse"}
+        sparse = {(r["cells"], r["rtol"]): r for r in solver_rows if r["solver"] == "sparse"}
         L += ["", "## Work-precision S1 by linear solver", "",
               "band and dense take the Jacobian as an N x N array in scikit-sundae 1.2 (the gas row makes the band "
-              "full); sparse is the default.", "",
+              f"full); the default, auto, is dense up to {DENSE_MAX_STATES} states and sparse above.", "",
               "| N | rtol | sparse s | band s | dense s | band/sparse | dense/sparse | err V sparse | err V band | "
               "err V dense |", "|---|---|---|---|---|---|---|---|---|---|"]
         for n, rtol in sorted({(r["cells"], r["rtol"]) for r in solver_rows}):
