@@ -67,7 +67,8 @@ class SnapConsistency:
 
 
 def _run(name: str, cells: int, rtol: float) -> SnapSetting:
-    cfg = load_config(name, [("numerics.cells", cells), ("numerics.rtol", rtol), ("numerics.atol", 1e-2 * rtol)])
+    cfg = load_config(name, [("numerics.cells", cells), ("numerics.rtol", rtol), ("numerics.atol", 1e-2 * rtol),
+                             ("numerics.extrapolation", "none")])  # the snaps of one grid at N and at 2N
     t0 = time.perf_counter()
     res = run_transient(scene_from(cfg))
     wall = time.perf_counter() - t0

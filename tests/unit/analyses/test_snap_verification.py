@@ -22,7 +22,7 @@ CELLS = 40
 
 def _run(name, verify=True, cells=CELLS):
     cfg = yaml.safe_load(open(config_path(name)))
-    cfg.setdefault("numerics", {})["cells"] = cells
+    cfg.setdefault("numerics", {}).update({"cells": cells, "extrapolation": "none"})  # the snaps of one grid
     cfg.setdefault("events", {})["verify_snaps"] = verify
     return run_config(load_config(cfg))
 

@@ -17,7 +17,7 @@ def _run(name, cells, rtol, **extra):
     import yaml
 
     cfg = yaml.safe_load(open(config_path(name)))
-    cfg.setdefault("numerics", {}).update({"cells": cells, "rtol": rtol})
+    cfg.setdefault("numerics", {}).update({"cells": cells, "rtol": rtol, "extrapolation": "none"})  # one grid
     for key, value in extra.items():
         cfg.setdefault(key, {}).update(value)
     return run_config(load_config(cfg))
