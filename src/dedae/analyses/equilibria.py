@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from dedae.analyses.blas import one_blas_thread
 from dedae.discrete.grid import STATIC_GRADING, Grid
 from dedae.model.material import Material
 from dedae.static.equilibria import search_equilibria
@@ -28,7 +29,8 @@ def search(phi: float, p: float, k: float = 1.0, jlim: float = 270.0, limit: str
     graded with the p-V curves' pole refinement (docs/numerics.md, Grid)."""
     mat = Material.paper(k, jlim)
     mat = mat.short_time() if limit == "short" else mat.long_time()
-    found = search_equilibria(mat, Grid.graded(int(cells), float(grading)), float(phi), float(p))
+    with one_blas_thread():
+        found = search_equilibria(mat, Grid.graded(int(cells), float(grading)), float(phi), float(p))
     rows = [{key: (bool(r[key]) if key in ("convex", "stable") else (int(r[key]) if key == "morse_index"
                                                                      else float(r[key])))
              for key in KEYS} for r in found.states]
