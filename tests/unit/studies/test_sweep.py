@@ -607,10 +607,13 @@ def test_sigkill_of_a_worker_of_a_command_line_cluster_mid_study(tmp_path):
         for _ in range(2):
             procs.append(_dask("worker", address, "--nthreads", "1", "--nworkers", "1", "--no-dashboard"))
         folder = tmp_path / "w"
-        base = {**BASE, "time": {"t_end": 10.0, "outputs": 5}, "numerics": {"cells": 64}}
+        # enough work that the study still runs when the worker is killed (10 cases of 64 cells took 3 s in all
+        # once the dense solver came in for small systems, and the study ended before the kill)
+        n_cases = 30
+        base = {**BASE, "time": {"t_end": 10.0, "outputs": 5}, "numerics": {"cells": 160}}
         f = tmp_path / "w.yaml"
         f.write_text(yaml.safe_dump({"name": "w", "base": base, "folder": str(folder),
-                                     "vary": {"air.chamber_volume": [150 + 50 * i for i in range(10)]}}))
+                                     "vary": {"air.chamber_volume": [150 + 15 * i for i in range(n_cases)]}}))
         proc = _cli("sweep", str(f), "--scheduler", address, "--no-plots", "--connect-timeout", "60")
         _wait_rows(folder, 2, proc, 400)
         assert proc.poll() is None, proc.communicate()
@@ -618,7 +621,7 @@ def test_sigkill_of_a_worker_of_a_command_line_cluster_mid_study(tmp_path):
         out, err = proc.communicate(timeout=900)
         assert proc.returncode == 0, err.decode()
         rows = sweep.read_table(str(folder / "study.h5"))
-        assert len(rows) == 10 and [r["status"] for r in rows] == ["complete"] * 10
+        assert len(rows) == n_cases and [r["status"] for r in rows] == ["complete"] * n_cases
         print(out.decode())  # says how many cases were resubmitted after the lost worker
     finally:
         for p in procs:
