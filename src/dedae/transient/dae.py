@@ -153,7 +153,7 @@ class BalloonDAE:
         self._rate_factor = 1.0 / (3.0 * self.eta[:, 0])  # d zeta/dt = (s_i - s_j / 2) / (3 eta) (paper 2.12-2.14)
         self._build_pattern()
         self._dense_index = None  # flat positions of the CSC values in a dense array (jacobian_dense)
-        self._dense_work = None  # dashpot_push's dense Jacobian
+        self._dense_work = None  # dashpot_push's index maps into the CSC values (_dense_push)
 
     # ------------------------------------------------------------------ state helpers
     def split(self, y):
@@ -250,11 +250,12 @@ class BalloonDAE:
         self._fill(t, y, cj, out, np.arange(len(self._rows)))
         return out
 
-    def _fill(self, t, y, cj, data, positions):
-        """Add the Jacobian's triplet values into data[positions[k]] (one compiled pass, in the pattern's order)."""
+    def _fill(self, t, y, cj, data, positions, evaluated=None):
+        """Add the Jacobian's triplet values into data[positions[k]] (one compiled pass, in the pattern's order);
+        ``evaluated``: the cell terms with their Hessians and the pressure at (t, y), when the caller has them."""
         L = self.layout
         mem = self.membrane
-        ct, p = self._evaluate(t, y, hessian=True)
+        ct, p = self._evaluate(t, y, hessian=True) if evaluated is None else evaluated
         h11, h12, h22 = ct.resp.branch_h  # (nb, nc)
         if L.has_pressure:
             u = mem.assemble_vector(ct.vgrad)
@@ -298,17 +299,11 @@ class BalloonDAE:
         L = self.layout
         mem = self.membrane
         q = self.split(y)[0]
-        ct, _ = self._evaluate(t, y, hessian=False)
-        r1, r2 = dashpot_rates(mem.material, ct.resp)
+        evaluated = self._evaluate(t, y, hessian=dense)  # the dense path's Jacobian reuses these cell terms
+        r1, r2 = dashpot_rates(mem.material, evaluated[0].resp)
         rates = np.concatenate([r1.ravel(), r2.ravel()])
         if dense:
-            if self._dense_work is None:
-                self._dense_work = np.empty((L.size, L.size))
-                self._algebraic_idx, self._differential_idx = L.algebraic, np.r_[L.zeta1, L.zeta2]
-            self.jacobian_dense(t, y, 0.0, self._dense_work)
-            Ja = self._dense_work[self._algebraic_idx]
-            push = Ja[:, self._differential_idx] @ rates
-            stiffness = Ja[:, self._algebraic_idx]
+            stiffness, push = self._dense_push(t, y, rates, evaluated)
         else:
             Ja = self.jacobian_matrix(t, y, 0.0).tocsr()[L.algebraic]
             push = Ja[:, np.r_[L.zeta1, L.zeta2]] @ rates
@@ -316,6 +311,32 @@ class BalloonDAE:
         # explicit time dependence only through phi(t), in the force rows (the first n_shape algebraic ones)
         push[: L.n_shape] += mem.electric_gradient(q, self.voltage(t)) * self.voltage.rate_at(t)
         return DashpotPush(stiffness=stiffness, push=push, rates=rates)
+
+    def _dense_push(self, t, y, rates, evaluated):
+        """E_a as a new dense (n_a, n_a) array and E_zeta r, both straight from the Jacobian's CSC values at cj = 0
+        through index maps fixed with the pattern (no full n x n matrix filled and sliced per call)."""
+        if self._dense_work is None:
+            L = self.layout
+            pat = self.sparsity
+            rows = pat.indices.astype(np.int64)
+            cols = np.repeat(np.arange(pat.shape[1], dtype=np.int64), np.diff(pat.indptr))
+            local_alg = np.full(L.size, -1, dtype=np.int64)
+            local_alg[L.algebraic] = np.arange(len(L.algebraic))
+            local_dif = np.full(L.size, -1, dtype=np.int64)
+            local_dif[np.r_[L.zeta1, L.zeta2]] = np.arange(L.size - len(L.algebraic))
+            ra, ca, cd = local_alg[rows], local_alg[cols], local_dif[cols]
+            aa = (ra >= 0) & (ca >= 0)
+            ad = (ra >= 0) & (cd >= 0)
+            n_a = len(L.algebraic)
+            self._dense_work = (np.flatnonzero(aa), ra[aa] * n_a + ca[aa], np.flatnonzero(ad), ra[ad], cd[ad], n_a,
+                                np.zeros(self.nnz))
+        k_aa, flat_aa, k_ad, row_ad, col_ad, n_a, data = self._dense_work
+        data[:] = 0.0
+        self._fill(t, y, 0.0, data, self._map, evaluated)
+        stiffness = np.zeros((n_a, n_a))
+        np.put(stiffness, flat_aa, data[k_aa])
+        push = np.bincount(row_ad, weights=data[k_ad] * rates[col_ad], minlength=n_a)
+        return stiffness, push
 
     def consistent_yp(self, t, y) -> np.ndarray:
         """yp with the dashpot rates and the algebraic derivatives from d/dt of the algebraic equations."""

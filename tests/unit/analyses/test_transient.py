@@ -70,6 +70,25 @@ def test_dense_jacobian_is_the_sparse_one_and_auto_picks_the_solver_by_size():
     assert big.layout.size > DENSE_MAX_STATES and linear_solver_for("auto", big) == "sparse"
 
 
+def test_dense_dashpot_push_is_the_sparse_one():
+    """The arclength leg's system (E_a and E_zeta r + E_t) assembled dense from the CSC values is the sparse
+    assembly's, under fixed air (the pressure row and column) and under pressure control."""
+    from dedae.model.loading import Pressure
+
+    mat = Material(k=0.3, jlim=270.0, branches=(Branch(0.4, 200.0, 1.0), Branch(0.3, 270.0, 5.0)))
+    grid = Grid.graded(10)
+    mem = Membrane(grid, mat)
+    q = inflate(Membrane(grid, mat.short_time()), 1.5).q
+    z = 0.05 * np.random.default_rng(5).standard_normal((2, 2, grid.cells))
+    for gas in (FixedAir.through(1.5, mem.volume(q), 300.0), Pressure(1.5)):
+        dae = BalloonDAE(mem, gas, VoltageProgram("ramp", rate=1.0))
+        y = dae.pack(q, z[0], z[1])
+        sparse, dense = dae.dashpot_push(0.2, y), dae.dashpot_push(0.2, y, dense=True)
+        assert np.array_equal(dense.stiffness, sparse.stiffness.toarray())
+        assert np.allclose(dense.push, sparse.push, rtol=1e-13, atol=1e-13 * np.max(np.abs(sparse.push)))
+        assert np.array_equal(dense.rates, sparse.rates) and np.any(dense.rates != 0)
+
+
 def test_lyapunov_potential_never_increases_and_gas_law_holds():
     """Fixed phi, fixed air: G = membrane + battery + gas can only decrease, also across a jump."""
     res = run_transient(_scene())
