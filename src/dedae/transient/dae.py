@@ -137,6 +137,24 @@ class DashpotPush:
     rates: np.ndarray
 
 
+@dataclass(frozen=True)
+class _PushMaps:
+    """E_a's entries (``k_aa`` among the Jacobian's CSC values; ``flat_aa`` in a dense (n_a, n_a) array;
+    ``csc_order``, ``csc_indices``, ``csc_indptr`` as its own CSC matrix) and E_zeta's (``k_ad`` at local rows
+    ``row_ad`` and dashpot columns ``col_ad``), with a work array for the values."""
+
+    n_a: int
+    k_aa: np.ndarray
+    flat_aa: np.ndarray
+    k_ad: np.ndarray
+    row_ad: np.ndarray
+    col_ad: np.ndarray
+    csc_order: np.ndarray
+    csc_indices: np.ndarray
+    csc_indptr: np.ndarray
+    data: np.ndarray
+
+
 class BalloonDAE:
     """Residual, Jacobian and consistent derivatives of the balloon DAE for one scene."""
 
@@ -153,7 +171,7 @@ class BalloonDAE:
         self._rate_factor = 1.0 / (3.0 * self.eta[:, 0])  # d zeta/dt = (s_i - s_j / 2) / (3 eta) (paper 2.12-2.14)
         self._build_pattern()
         self._dense_index = None  # flat positions of the CSC values in a dense array (jacobian_dense)
-        self._dense_work = None  # dashpot_push's index maps into the CSC values (_dense_push)
+        self._push_maps_cache = None  # dashpot_push's index maps into the CSC values (_push_maps)
 
     # ------------------------------------------------------------------ state helpers
     def split(self, y):
@@ -295,27 +313,33 @@ class BalloonDAE:
     def dashpot_push(self, t, y, dense: bool = False) -> "DashpotPush":
         """d/dt of the algebraic rows at (t, y) along the dashpots' rates: E_a a' + push = 0 gives the algebraic
         derivatives (:meth:`consistent_yp`), and [E_a, push] is the arclength leg's system (transient/fold.py).
-        ``dense``: the stiffness as a dense array (small systems: no sparse matrix built and sliced per call)."""
+        ``dense``: the stiffness as a dense array (small systems). Either form comes straight from the Jacobian's
+        CSC values through index maps fixed with the pattern (no n x n matrix built and sliced per call)."""
         L = self.layout
         mem = self.membrane
         q = self.split(y)[0]
-        evaluated = self._evaluate(t, y, hessian=dense)  # the dense path's Jacobian reuses these cell terms
+        evaluated = self._evaluate(t, y, hessian=True)  # the Jacobian below reuses these cell terms
         r1, r2 = dashpot_rates(mem.material, evaluated[0].resp)
         rates = np.concatenate([r1.ravel(), r2.ravel()])
+        maps = self._push_maps()
+        data = maps.data
+        data[:] = 0.0
+        self._fill(t, y, 0.0, data, self._map, evaluated)
+        values = data[maps.k_aa]
         if dense:
-            stiffness, push = self._dense_push(t, y, rates, evaluated)
+            stiffness = np.zeros((maps.n_a, maps.n_a))
+            np.put(stiffness, maps.flat_aa, values)
         else:
-            Ja = self.jacobian_matrix(t, y, 0.0).tocsr()[L.algebraic]
-            push = Ja[:, np.r_[L.zeta1, L.zeta2]] @ rates
-            stiffness = Ja[:, L.algebraic].tocsc()
+            stiffness = sp.csc_matrix((values[maps.csc_order], maps.csc_indices, maps.csc_indptr),
+                                      shape=(maps.n_a, maps.n_a))
+        push = np.bincount(maps.row_ad, weights=data[maps.k_ad] * rates[maps.col_ad], minlength=maps.n_a)
         # explicit time dependence only through phi(t), in the force rows (the first n_shape algebraic ones)
         push[: L.n_shape] += mem.electric_gradient(q, self.voltage(t)) * self.voltage.rate_at(t)
         return DashpotPush(stiffness=stiffness, push=push, rates=rates)
 
-    def _dense_push(self, t, y, rates, evaluated):
-        """E_a as a new dense (n_a, n_a) array and E_zeta r, both straight from the Jacobian's CSC values at cj = 0
-        through index maps fixed with the pattern (no full n x n matrix filled and sliced per call)."""
-        if self._dense_work is None:
+    def _push_maps(self) -> "_PushMaps":
+        """Where E_a's entries and E_zeta's lie among the Jacobian's CSC values (fixed with the pattern)."""
+        if self._push_maps_cache is None:
             L = self.layout
             pat = self.sparsity
             rows = pat.indices.astype(np.int64)
@@ -328,15 +352,13 @@ class BalloonDAE:
             aa = (ra >= 0) & (ca >= 0)
             ad = (ra >= 0) & (cd >= 0)
             n_a = len(L.algebraic)
-            self._dense_work = (np.flatnonzero(aa), ra[aa] * n_a + ca[aa], np.flatnonzero(ad), ra[ad], cd[ad], n_a,
-                                np.zeros(self.nnz))
-        k_aa, flat_aa, k_ad, row_ad, col_ad, n_a, data = self._dense_work
-        data[:] = 0.0
-        self._fill(t, y, 0.0, data, self._map, evaluated)
-        stiffness = np.zeros((n_a, n_a))
-        np.put(stiffness, flat_aa, data[k_aa])
-        push = np.bincount(row_ad, weights=data[k_ad] * rates[col_ad], minlength=n_a)
-        return stiffness, push
+            order = np.lexsort((ra[aa], ca[aa]))  # E_a's entries in CSC order of its local numbering
+            self._push_maps_cache = _PushMaps(
+                n_a=n_a, k_aa=np.flatnonzero(aa), flat_aa=ra[aa] * n_a + ca[aa], k_ad=np.flatnonzero(ad),
+                row_ad=ra[ad], col_ad=cd[ad], csc_order=order, csc_indices=ra[aa][order].astype(np.int32),
+                csc_indptr=np.concatenate([[0], np.cumsum(np.bincount(ca[aa], minlength=n_a))]).astype(np.int32),
+                data=np.zeros(self.nnz))
+        return self._push_maps_cache
 
     def consistent_yp(self, t, y) -> np.ndarray:
         """yp with the dashpot rates and the algebraic derivatives from d/dt of the algebraic equations."""

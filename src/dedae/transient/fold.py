@@ -121,9 +121,7 @@ class ArclengthLeg:
             A[na] = row
             sol = np.linalg.solve(A, rhs)
         else:
-            A = sp.bmat([[Jaa, sp.csc_matrix(b[:, None])], [sp.csr_matrix(row[None, :na]), sp.csr_matrix([[row[na]]])]],
-                        format="csc")
-            sol = spla.splu(A).solve(rhs)
+            sol = spla.splu(bordered_csc(Jaa, b, row)).solve(rhs)
         ta, corr = sol[:, 0].copy(), sol[:, 1].copy()
         norm = np.sqrt(ta[-1] ** 2 + float(self.w @ ta[:n_s] ** 2))
         ta /= norm
@@ -229,6 +227,28 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
     return LegEnd(reason, float(Y[-1]), np.array(Y[:-1]), dY[:-1], float(dY[-1]), float(Yb[-1]), np.array(Yb[:-1]),
                   path, s_end, leg.evaluations, message)
 
+
+
+def bordered_csc(E: sp.csc_matrix, b: np.ndarray, row: np.ndarray) -> sp.csc_matrix:
+    """[[E, b], [row]] as a CSC matrix, its arrays written directly (E's columns each gain the border row's entry,
+    the last column is b and the corner): ``scipy.sparse.bmat`` cost about 2 ms of the 3.5 ms of a tangent at
+    640 states. E's row indices must be sorted within each column (canonical CSC)."""
+    na = E.shape[0]
+    per_column = np.diff(E.indptr)
+    indptr = np.empty(na + 2, dtype=np.int64)
+    indptr[0] = 0
+    indptr[1:na + 1] = np.cumsum(per_column + 1)
+    indptr[na + 1] = indptr[na] + na + 1
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    data = np.empty(indptr[-1])
+    at_E = np.arange(E.nnz) + np.repeat(np.arange(na), per_column)  # one border entry per earlier column
+    indices[at_E], data[at_E] = E.indices, E.data
+    at_row = indptr[1:na + 1] - 1
+    indices[at_row], data[at_row] = na, row[:na]
+    last = slice(indptr[na], indptr[na] + na)
+    indices[last], data[last] = np.arange(na), b
+    indices[-1], data[-1] = na, row[na]
+    return sp.csc_matrix((data, indices, indptr), shape=(na + 1, na + 1))
 
 
 def project_onto_equilibrium(leg: ArclengthLeg, Y, rtol: float, atol: float) -> np.ndarray:

@@ -70,9 +70,10 @@ def test_dense_jacobian_is_the_sparse_one_and_auto_picks_the_solver_by_size():
     assert big.layout.size > DENSE_MAX_STATES and linear_solver_for("auto", big) == "sparse"
 
 
-def test_dense_dashpot_push_is_the_sparse_one():
-    """The arclength leg's system (E_a and E_zeta r + E_t) assembled dense from the CSC values is the sparse
-    assembly's, under fixed air (the pressure row and column) and under pressure control."""
+def test_dashpot_push_is_the_jacobian_sliced():
+    """The arclength leg's system (E_a and E_zeta r + E_t), dense and sparse, assembled from the CSC values through
+    fixed index maps, is the full Jacobian's algebraic rows sliced, under fixed air (the pressure row and
+    column) and under pressure control."""
     from dedae.model.loading import Pressure
 
     mat = Material(k=0.3, jlim=270.0, branches=(Branch(0.4, 200.0, 1.0), Branch(0.3, 270.0, 5.0)))
@@ -82,11 +83,19 @@ def test_dense_dashpot_push_is_the_sparse_one():
     z = 0.05 * np.random.default_rng(5).standard_normal((2, 2, grid.cells))
     for gas in (FixedAir.through(1.5, mem.volume(q), 300.0), Pressure(1.5)):
         dae = BalloonDAE(mem, gas, VoltageProgram("ramp", rate=1.0))
+        L = dae.layout
         y = dae.pack(q, z[0], z[1])
-        sparse, dense = dae.dashpot_push(0.2, y), dae.dashpot_push(0.2, y, dense=True)
-        assert np.array_equal(dense.stiffness, sparse.stiffness.toarray())
-        assert np.allclose(dense.push, sparse.push, rtol=1e-13, atol=1e-13 * np.max(np.abs(sparse.push)))
-        assert np.array_equal(dense.rates, sparse.rates) and np.any(dense.rates != 0)
+        t = 0.2
+        J = dae.jacobian_matrix(t, y, 0.0).toarray()[L.algebraic]
+        dif = np.r_[L.zeta1, L.zeta2]
+        sparse, dense = dae.dashpot_push(t, y), dae.dashpot_push(t, y, dense=True)
+        assert np.any(dense.rates != 0) and np.array_equal(dense.rates, sparse.rates)
+        push = J[:, dif] @ dense.rates
+        push[: L.n_shape] += mem.electric_gradient(q, dae.voltage(t)) * dae.voltage.rate_at(t)
+        for d in (dense, sparse):
+            E = d.stiffness.toarray() if hasattr(d.stiffness, "toarray") else d.stiffness
+            assert np.array_equal(E, J[:, L.algebraic])
+            assert np.allclose(d.push, push, rtol=1e-13, atol=1e-13 * np.max(np.abs(push)))
 
 
 def test_lyapunov_potential_never_increases_and_gas_law_holds():
@@ -312,3 +321,20 @@ def test_output_interpolant_is_exact_for_cubics_and_matches_a_step_to_its_order(
         mid = hermite((0.0, np.exp(0.0), np.exp(0.0)), (h, np.exp(h), np.exp(h)), h / 2)
         errs.append(abs(mid - np.exp(h / 2)))
     assert errs[0] / errs[1] == pytest.approx(16.0, rel=0.1)
+
+
+def test_bordered_csc_is_bmat():
+    """The arclength leg's bordered matrix written directly is scipy.sparse.bmat's."""
+    import scipy.sparse as sp
+
+    from dedae.transient.fold import bordered_csc
+
+    rng = np.random.default_rng(7)
+    dense = sp.random(9, 9, density=0.3, random_state=3).toarray()
+    dense[:, 4] = 0.0  # an empty column must not shift the rest
+    E = sp.csc_matrix(dense)
+    b, row = rng.standard_normal(9), rng.standard_normal(10)
+    ref = sp.bmat([[E, sp.csc_matrix(b[:, None])], [sp.csr_matrix(row[None, :9]), sp.csr_matrix([[row[9]]])]])
+    got = bordered_csc(E, b, row)
+    assert np.array_equal(got.toarray(), ref.toarray())
+    got.check_format(full_check=True)
