@@ -101,10 +101,12 @@ class TransientRun:
             ended = self.run_segment()
             if ended is not None:
                 return ended
-        return self.rec.result("complete", critical=self.critical() if self.voltage.kind != "constant" else None)
+        return self.rec.result("complete", critical=self.critical())
 
     def critical(self):
-        return critical_from_history(self.rec)
+        """The critical voltage of a voltage program that changes (analyses/critical.py); a constant voltage has
+        none, however the run ends (a snap under it happens at that voltage, its time is the event's)."""
+        return critical_from_history(self.rec) if self.voltage.kind != "constant" else None
 
     def end(self, status: str) -> Result:
         return self.rec.result(status, critical=self.critical())
