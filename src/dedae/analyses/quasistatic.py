@@ -140,16 +140,15 @@ def _follow_path(scene, prob: EquilibriumProblem, q, rec: Recorder, rows: list, 
         if scene.snap == "stop" and followed.snaps:
             return "stopped: snap_through"
         if followed.slack:
-            return _slack(scene, prob, q, rec, _time_of(prob.phi, seg))
+            return _slack(prob, q, rec, _time_of(prob.phi, seg))
     return "complete"
 
 
-def _slack(scene, prob: EquilibriumProblem, q, rec: Recorder, t: float) -> str:
+def _slack(prob: EquilibriumProblem, q, rec: Recorder, t: float) -> str:
     """The path met a state without meridional tension: the slack event there, and the run's status (the model
     has no tension field, so the path cannot go on)."""
     spec = event_table()[SLACK]
-    cells = prob.terms(q).cells
-    rec.events.append(Event(spec.name, t, prob.phi, {"X": spec.locate(cells.kin, cells.resp, scene.grid.X_mid)}))
+    rec.record_state_event(spec, -1, t, prob.phi, prob.terms(q, hessian=False).cells)
     if not (rec.t and rec.t[-1] == t):
         rec.store(t, q, prob.zeta1, prob.zeta2, float(prob.gas.pressure(prob.membrane.volume(q))), prob.phi)
     return spec.stop_status

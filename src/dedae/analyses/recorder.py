@@ -91,6 +91,12 @@ class Recorder:
         self.step_pole.append(pole_stretch)
         self.step_phi.append(phi)
 
+    def record_state_event(self, spec, crossing: float, t: float, phi: float, cells, **data) -> None:
+        """Record the crossing of a state event (``spec``: a :class:`dedae.transient.events.EventSpec`) at (t, phi),
+        located at the cell its spec names in ``cells`` (the cell terms there)."""
+        X = spec.locate(cells.kin, cells.resp, self.scene.grid.X_mid)
+        self.events.append(Event(spec.kind(crossing), float(t), float(phi), {"X": X, **data}))
+
     def record_snap(self, t, phi, before, after, z1, z2, st_before: dict, st_after: dict, check=None) -> None:
         """Store the states before and after a jump at (t, phi) and record its ``snap_through`` event, with the
         verdict of ``check`` (a :class:`dedae.static.snapcheck.SnapCheck`, events.verify_snaps) in its data."""

@@ -158,10 +158,7 @@ class TransientRun:
     def slack_at_switch_on(self, phi: float) -> Result:
         """The slack event at t = 0 at the voltage where the switch-on lost the meridional tension."""
         s, spec = self.state, self.events[ev.SLACK]
-        ct = ev.event_values(self.mem, self.gas, s.q, s.z1, s.z2, phi, self.settings, with_indicator=False)[2]
-        self.rec.events.append(Event(spec.kind(-1), 0.0, phi, {"X": spec.locate(ct.kin, ct.resp,
-                                                                                 self.scene.grid.X_mid),
-                                                                "stage": "switch-on"}))
+        self.rec.record_state_event(spec, -1, 0.0, phi, self.cells_at(0.0, s.q, s.z1, s.z2, phi), stage="switch-on")
         self.store(0.0, phi)
         return self.end(spec.stop_status)
 
@@ -273,8 +270,7 @@ class TransientRun:
                 continue
             recorded = True
             spec = self.events[index]
-            rec.events.append(Event(spec.kind(crossing), s.t, phi, {"X": spec.locate(cells.kin, cells.resp,
-                                                                                      self.scene.grid.X_mid)}))
+            rec.record_state_event(spec, crossing, s.t, phi, cells)
             if spec.ends_run(crossing):
                 self.store()
                 return self.end(spec.stop_status)
@@ -416,8 +412,10 @@ class TransientRun:
         full[list(ev.STATE_EVENTS)] = self.leg_state_values(float(Y[-1]), Y[:-1])
         return full
 
-    def cells_at(self, t, q, z1, z2):
-        return EquilibriumProblem(self.mem, self.gas, self.voltage(t), z1, z2).terms(q, hessian=False).cells
+    def cells_at(self, t, q, z1, z2, phi=None):
+        """The cell terms at (t, q, dashpots), at the program's voltage unless ``phi`` is given."""
+        phi = self.voltage(t) if phi is None else phi
+        return EquilibriumProblem(self.mem, self.gas, phi, z1, z2).terms(q, hessian=False).cells
 
     def store_leg_outputs(self, leg, t_leg: float) -> None:
         """The output times inside the leg (t rises along it up to its end): each at the arclength where the

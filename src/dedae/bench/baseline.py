@@ -157,15 +157,19 @@ def shooting_method(ladder=SHOOTING_LADDER, name: str = "shooting (compiled)") -
     return Method(name, tuple(ladder), run)
 
 
+def _dedae_s1(sc, label: str):
+    """A Method's run of the project on S1: (coarse cells, rtol, V at S1_TIMES, solver wall s)."""
+    m = bench.measure(sc)
+    if m["status"] != "complete" or len(m["V"]) != len(S1_TIMES) + 1:
+        raise RuntimeError(f"dedae S1 run {label}: {m['status']}")
+    return sc.grid.cells, sc.rtol, m["V"][1:], m["wall_s"]
+
+
 def dae_method(accuracies=DAE_ACCURACIES, name: str = "dedae (numerics.accuracy)") -> Method:
     """The project on S1 through the user's path: ``numerics.accuracy`` picks N, rtol and whether to extrapolate
     (bench.scene, measure); ``resolution`` is the coarse grid of an extrapolated pair."""
     def run(accuracy):
-        sc = bench.scene("S1", accuracy=accuracy, outputs=[0.0, *S1_TIMES])
-        m = bench.measure(sc)
-        if m["status"] != "complete" or len(m["V"]) != len(S1_TIMES) + 1:
-            raise RuntimeError(f"dedae S1 run accuracy {accuracy:g}: {m['status']}")
-        return sc.grid.cells, sc.rtol, m["V"][1:], m["wall_s"]
+        return _dedae_s1(bench.scene("S1", accuracy=accuracy, outputs=[0.0, *S1_TIMES]), f"accuracy {accuracy:g}")
 
     return Method(name, tuple(accuracies), run)
 
@@ -175,11 +179,8 @@ def dae_tuned_method(settings=DAE_TUNED, name: str = "dedae (tuned)") -> Method:
     ladder is; ``resolution`` is the coarse grid of an extrapolated pair."""
     def run(setting):
         cells, rtol, extrapolation = setting
-        sc = bench.scene("S1", cells, rtol, extrapolation=extrapolation, outputs=[0.0, *S1_TIMES])
-        m = bench.measure(sc)
-        if m["status"] != "complete" or len(m["V"]) != len(S1_TIMES) + 1:
-            raise RuntimeError(f"dedae S1 run {setting}: {m['status']}")
-        return cells, rtol, m["V"][1:], m["wall_s"]
+        return _dedae_s1(bench.scene("S1", cells, rtol, extrapolation=extrapolation, outputs=[0.0, *S1_TIMES]),
+                         str(setting))
 
     return Method(name, tuple(settings), run)
 

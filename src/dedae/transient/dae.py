@@ -173,6 +173,11 @@ class BalloonDAE:
         self._dense_index = None  # flat positions of the CSC values in a dense array (jacobian_dense)
         self._push_maps_cache = None  # dashpot_push's index maps into the CSC values (_push_maps)
 
+    @property
+    def small(self) -> bool:
+        """Whether dense linear algebra is the cheaper (DENSE_MAX_STATES): IDA under ``auto``, the leg's systems."""
+        return self.layout.size <= DENSE_MAX_STATES
+
     # ------------------------------------------------------------------ state helpers
     def split(self, y):
         L = self.layout
@@ -257,6 +262,9 @@ class BalloonDAE:
         pattern, self._map, _ = csc_scatter(rows, cols, (N, N))  # triplet k -> position in the CSC data
         self.sparsity = pattern
         self._rows, self._cols = rows, cols
+        # (row, column) of each CSC value: the index maps of jacobian_dense and dashpot_push are built from these
+        self._csc_rows = pattern.indices.astype(np.int64)
+        self._csc_cols = np.repeat(np.arange(N, dtype=np.int64), np.diff(pattern.indptr))
         self.nnz = pattern.nnz
         # lower/upper bandwidth if the state were handed to a band solver (pressure row makes it full)
         self.lband = int(np.max(rows - cols))
@@ -295,10 +303,7 @@ class BalloonDAE:
         """The Jacobian into the dense (size, size) array ``out``: the CSC values scattered through a flat index
         fixed with the pattern (no sparse matrix built per evaluation)."""
         if self._dense_index is None:
-            pat = self.sparsity
-            rows = pat.indices.astype(np.int64)
-            cols = np.repeat(np.arange(pat.shape[1], dtype=np.int64), np.diff(pat.indptr))
-            self._dense_index = rows * pat.shape[1] + cols
+            self._dense_index = self._csc_rows * self.layout.size + self._csc_cols
             self._dense_data = np.zeros(self.nnz)
         self.jacobian_csc(t, y, cj, self._dense_data)
         out.fill(0.0)
@@ -341,9 +346,7 @@ class BalloonDAE:
         """Where E_a's entries and E_zeta's lie among the Jacobian's CSC values (fixed with the pattern)."""
         if self._push_maps_cache is None:
             L = self.layout
-            pat = self.sparsity
-            rows = pat.indices.astype(np.int64)
-            cols = np.repeat(np.arange(pat.shape[1], dtype=np.int64), np.diff(pat.indptr))
+            rows, cols = self._csc_rows, self._csc_cols
             local_alg = np.full(L.size, -1, dtype=np.int64)
             local_alg[L.algebraic] = np.arange(len(L.algebraic))
             local_dif = np.full(L.size, -1, dtype=np.int64)

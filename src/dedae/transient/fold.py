@@ -30,7 +30,7 @@ import scipy.sparse.linalg as spla
 from scipy.optimize import brentq
 
 from dedae.model.material import InadmissibleState
-from dedae.transient.dae import DENSE_MAX_STATES, BalloonDAE
+from dedae.transient.dae import BalloonDAE
 
 #: the Newton correction's rate per unit arclength: drift off E = 0 decays like exp(-RELAX s / leg length)
 RELAX = 20.0
@@ -102,7 +102,7 @@ class ArclengthLeg:
         if not np.all(np.isfinite(res)):
             raise InadmissibleState("Gent lock or non-positive stretch on the arclength leg")
         E = res[alg]
-        dense = L.size <= DENSE_MAX_STATES
+        dense = dae.small
         d = dae.dashpot_push(t, y, dense=dense)
         r, Jaa, b = d.rates, d.stiffness, d.push
         na = len(alg)
@@ -231,8 +231,9 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
 
 def bordered_csc(E: sp.csc_matrix, b: np.ndarray, row: np.ndarray) -> sp.csc_matrix:
     """[[E, b], [row]] as a CSC matrix, its arrays written directly (E's columns each gain the border row's entry,
-    the last column is b and the corner): ``scipy.sparse.bmat`` cost about 2 ms of the 3.5 ms of a tangent at
-    640 states. E's row indices must be sorted within each column (canonical CSC)."""
+    the last column is b and the corner): a tangent at 640 states took 3.5 ms with ``scipy.sparse.bmat`` and
+    1.8 ms with this and E taken straight from the Jacobian's values (timed by hand). E's row indices must be
+    sorted within each column (canonical CSC; a test holds it to bmat's result)."""
     na = E.shape[0]
     per_column = np.diff(E.indptr)
     indptr = np.empty(na + 2, dtype=np.int64)

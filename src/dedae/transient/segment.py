@@ -15,7 +15,7 @@ import numpy as np
 
 from dedae.model.material import InadmissibleState
 from dedae.static.continuation import fold_by_extrapolation
-from dedae.transient.dae import DENSE_MAX_STATES, BalloonDAE
+from dedae.transient.dae import BalloonDAE
 from dedae.transient.events import DIRECTIONS, N_EVENTS, EventSettings, event_values
 from dedae.transient.step_growth import apply_step_growth
 
@@ -106,14 +106,14 @@ def linear_solver_for(choice: str, dae: BalloonDAE) -> str:
     """The linear solver a segment uses: ``choice``, or for ``auto`` dense up to DENSE_MAX_STATES states."""
     if choice != "auto":
         return choice
-    return "dense" if dae.layout.size <= DENSE_MAX_STATES else "sparse"
+    return "dense" if dae.small else "sparse"
 
 
 def make_ida(dae: BalloonDAE, eventsfn, rtol: float, atol: float, linear_solver: str):
-    """The IDA solver of a segment, with the DAE's analytic Jacobian for the chosen linear solver."""
+    """The IDA solver of a segment, with the DAE's analytic Jacobian for ``linear_solver`` (sparse, dense or band:
+    ``auto`` is resolved by :func:`linear_solver_for` first)."""
     import sksundae as sun
 
-    linear_solver = linear_solver_for(linear_solver, dae)
     common = dict(algebraic_idx=dae.layout.algebraic, rtol=rtol, atol=dae.absolute_tolerances(rtol, atol), eventsfn=eventsfn,
                   num_events=N_EVENTS, max_num_steps=100000)
     if linear_solver == "sparse":

@@ -52,7 +52,8 @@ def test_dae_jacobian_matches_finite_differences():
 def test_dense_jacobian_is_the_sparse_one_and_auto_picks_the_solver_by_size():
     """The dense Jacobian (numerics.linear_solver dense, and auto below DENSE_MAX_STATES) holds the same values
     as the CSC one; auto is dense for a small system, sparse for a large one."""
-    from dedae.transient.segment import DENSE_MAX_STATES, linear_solver_for
+    from dedae.transient.dae import DENSE_MAX_STATES
+    from dedae.transient.segment import linear_solver_for
 
     mat = Material(k=0.3, jlim=270.0, branches=(Branch(0.4, 200.0, 1.0), Branch(0.3, 270.0, 5.0)))
     grid = Grid.graded(10)
