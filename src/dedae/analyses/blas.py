@@ -3,8 +3,8 @@
 The arclength leg's bordered systems (dense up to DENSE_MAX_STATES states, transient/fold.py), the banded
 Hessians of the equilibrium solvers and their eigenvalue problems go through LAPACK, whose OpenBLAS threads gain
 nothing at these sizes and lose much when another process shares the cores: a 331 x 331 solve with two
-right-hand sides took 1.06 ms quiet with either thread count, and with one busy process beside it 3.6 ms on
-OpenBLAS's threads against 1.07 ms on one (2 cores; docs/numerics.md, Speed). Parallel work in dedae is
+right-hand sides takes about 1.05 ms quiet with either thread count, and with one busy process beside it 2.6 ms
+on OpenBLAS's threads against 1.1 ms on one (2 cores; ``dedae bench``, BLAS threads; docs/numerics.md, Speed). Parallel work in dedae is
 process-level (a study's dask workers, ``make figures``' pool), each process with one BLAS thread.
 """
 

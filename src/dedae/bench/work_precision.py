@@ -211,12 +211,17 @@ def work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
     for n in ladder:
         for rtol in rtols:
             m = measure(scene(name, n, rtol))
-            e = errors(name, m, ref)
-            rows.append({"scene": name, "cells": n, "rtol": rtol, "solver": m["linear_solver"], "wall_s": m["wall_s"],
-                         "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"], **e,
-                         "status": m["status"]})
-            log(f"  {name} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, {m['steps']} steps, err_V {e['err_V']:.2e}")
+            rows.append(_row(name, n, rtol, m["linear_solver"], m, ref))
+            log(f"  {name} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, {m['steps']} steps, "
+                f"err_V {rows[-1]['err_V']:.2e}")
     return rows
+
+
+def _row(name, cells, rtol, solver, m, ref) -> dict:
+    """One work-precision row: the run's settings, its costs and its errors against ``ref``."""
+    return {"scene": name, "cells": cells, "rtol": rtol, "solver": solver, "wall_s": m["wall_s"], "cpu_s": m["cpu_s"],
+            "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"], **errors(name, m, ref),
+            "status": m["status"]}
 
 
 def richardson_work_precision(name, ref, ladder, rtols, log=print) -> list[dict]:
@@ -226,12 +231,9 @@ def richardson_work_precision(name, ref, ladder, rtols, log=print) -> list[dict]
     for n in ladder:
         for rtol in rtols:
             m = measure(scene(name, n, rtol, extrapolation="richardson"))
-            e = errors(name, m, ref)
-            rows.append({"scene": name, "cells": n, "rtol": rtol, "solver": "richardson", "wall_s": m["wall_s"],
-                         "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"],
-                         "nevents": m["nevents"], **e, "status": m["status"]})
+            rows.append(_row(name, n, rtol, "richardson", m, ref))
             log(f"  {name} richardson N={n}/{2 * n} rtol={rtol:g}: {m['wall_s']:.2f} s, {m['steps']} steps, "
-                f"err_V {e['err_V']:.2e}")
+                f"err_V {rows[-1]['err_V']:.2e}")
     return rows
 
 
@@ -278,9 +280,7 @@ def solver_work_precision(ref, ns, rtols, log=print) -> list[dict]:
         for n in ns:
             for rtol in rtols:
                 m = measure(scene("S1", n, rtol, linear_solver=solver))
-                rows.append({"scene": "S1", "cells": n, "rtol": rtol, "solver": solver, "wall_s": m["wall_s"],
-                             "cpu_s": m["cpu_s"], "steps": m["steps"], "nfev": m["nfev"], "njev": m["njev"], "nevents": m["nevents"],
-                             **errors("S1", m, ref), "status": m["status"]})
+                rows.append(_row("S1", n, rtol, solver, m, ref))
                 log(f"  S1 {solver} N={n} rtol={rtol:g}: {m['wall_s']:.2f} s, err_V {rows[-1]['err_V']:.2e}")
     return rows
 
@@ -424,6 +424,53 @@ def start_costs(log=print) -> dict:
     return out
 
 
+def _spin(seconds: float) -> None:
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        pass
+
+
+def blas_threads(n: int = 331, repeats: int = 1000, log=print) -> dict:
+    """ms per dense solve of the arclength leg's size (n unknowns, two right-hand sides) on OpenBLAS's own thread
+    count and on one thread (analyses/blas.py), quiet and with one busy process beside this one."""
+    import multiprocessing
+
+    from threadpoolctl import threadpool_limits
+
+    from dedae.analyses.blas import one_blas_thread
+
+    rng = np.random.default_rng(0)
+    A, b = rng.random((n, n)) + n * np.eye(n), rng.random((n, 2))
+
+    def per_solve():
+        for _ in range(20):
+            np.linalg.solve(A, b)
+        t0 = time.perf_counter()
+        for _ in range(repeats):
+            np.linalg.solve(A, b)
+        return (time.perf_counter() - t0) / repeats * 1e3
+
+    out = {}
+    for load in ("quiet", "one busy process"):
+        busy = None
+        if load != "quiet":
+            busy = multiprocessing.get_context("spawn").Process(target=_spin, args=(60.0,), daemon=True)
+            busy.start()
+            time.sleep(0.5)
+        try:
+            with threadpool_limits(limits=None):
+                default = per_solve()
+            with one_blas_thread():
+                one = per_solve()
+        finally:
+            if busy is not None:
+                busy.terminate()
+                busy.join()
+        out[load] = {"default_ms": default, "one_thread_ms": one}
+        log(f"  BLAS {load}: {default:.2f} ms per solve on OpenBLAS's threads, {one:.2f} ms on one")
+    return out
+
+
 def profile(n: int, rtol: float) -> dict:
     """cProfile of one S1 run: shares of wall time in the Python callbacks, in IDA (and its wrapper), and the
     fixed costs apart: the inflation, the switch-on of the voltage, the stored outputs; the rest is the run loop
@@ -512,6 +559,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     solver_rows = solver_work_precision(refs["S1"], solver_ns, solver_rtols, log) if "S1" in scenes else []
     scale_rows = scaling(scale_ns, log)
     start = start_costs(log)
+    blas = blas_threads(log=log)
     slack = None if quick else slack_approach(log)
     prof_row = profile(*prof)
     acc_rows = []
@@ -540,11 +588,19 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
     text = _summary(refs, rows, solver_rows, scale_rows, prof, prof_row, acc_rows, total, quick, start, slack, fig5)
     if rich_rows:
         text = text.rstrip("\n") + "\n" + "\n".join(_richardson_lines(rows, rich_rows)) + "\n"
+    text = text.rstrip("\n") + "\n" + "\n".join(_blas_lines(blas)) + "\n"
     if base_lines:
         text = text.rstrip("\n") + "\n\n" + "\n".join(base_lines) + "\n"
     (out / "summary.md").write_text(text)
     _plots(out, rows, scenes)
     return text
+
+
+def _blas_lines(blas: dict) -> list[str]:
+    L = ["", "## BLAS threads (a run computes on one: analyses/blas.py)", "",
+         "ms per dense solve at the arclength leg's size (331 unknowns, two right-hand sides):", "",
+         "| load | OpenBLAS's threads | one thread |", "|---|---|---|"]
+    return L + [f"| {k} | {v['default_ms']:.2f} | {v['one_thread_ms']:.2f} |" for k, v in blas.items()]
 
 
 def _fmt(x, spec=".2e"):

@@ -201,3 +201,24 @@ def test_the_leg_is_projected_onto_the_equilibrium():
     # measured: 0.108 -> 4.9e-15, back to within 8.2e-7 of the equilibrium (t moved by 1.1e-6 along the tangent)
     assert before > 1e-2 and residual(Y_p) < 1e-12 * before
     assert np.max(np.abs(Y_p[:n] - Y[:n])) < 1e-5
+
+
+@pytest.mark.slow
+def test_a_slow_creep_to_a_fold_second_order_on_one_grid_and_richardson_near_the_limit():
+    """k = 0.2, Vc = 100, p0 = 1.7 under phi = 0.13 (not a shipped scene) creeps for t ~ 4.9 to a snap whose time
+    carries a large space error (README, Richardson): one grid converges at second order (40, 80, 160 cells:
+    4.7759, 4.8481, 4.8663), and Richardson from 40/80 is within 3e-4 of the one-grid limit and of 80/160."""
+    base = {"material": {"k": 0.2, "jlim": 270}, "air": {"control": "fixed", "p0": 1.7, "chamber_volume": 100},
+            "voltage": {"program": "constant", "phi": 0.13}, "time": {"t_end": 5, "outputs": 21}}
+
+    def snap_t(cells, extrapolation="none"):
+        res = run_config(load_config(base, [f"numerics.cells={cells}", f"numerics.extrapolation={extrapolation}"]))
+        (snap,) = _snaps(res)
+        return snap.t
+
+    t40, t80, t160 = snap_t(40), snap_t(80), snap_t(160)
+    assert 3.5 < (t80 - t40) / (t160 - t80) < 4.5
+    limit = t160 + (t160 - t80) / 3.0
+    r40, r80 = snap_t(40, "richardson"), snap_t(80, "richardson")
+    assert abs(r40 - limit) < 3e-4 and abs(r40 - r80) < 3e-4
+    assert abs(t80 - limit) > 10 * abs(r40 - limit)  # what one grid of 80 cells misses
