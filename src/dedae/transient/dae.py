@@ -20,6 +20,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from dedae.discrete.bordered import BorderedBand
 from dedae.discrete.membrane import Membrane
 from dedae.discrete.sparse import csc_scatter
 from dedae.model.loading import FixedAir, VoltageProgram
@@ -132,7 +133,7 @@ class DashpotPush:
     Jacobian's algebraic rows and columns at cj = 0), ``push`` E_zeta r + E_t (how the dashpots' rates and the
     voltage's ramp move the balance), ``rates`` r (zeta1 then zeta2, the differential states' order)."""
 
-    stiffness: sp.csc_matrix | np.ndarray  # dense when asked for (dashpot_push)
+    stiffness: sp.csc_matrix | np.ndarray | BorderedBand  # the form asked for (dashpot_push)
     push: np.ndarray
     rates: np.ndarray
 
@@ -144,6 +145,7 @@ class _PushMaps:
     ``row_ad`` and dashpot columns ``col_ad``), with a work array for the values."""
 
     n_a: int
+    n_shape: int
     k_aa: np.ndarray
     flat_aa: np.ndarray
     k_ad: np.ndarray
@@ -153,6 +155,14 @@ class _PushMaps:
     csc_indices: np.ndarray
     csc_indptr: np.ndarray
     data: np.ndarray
+    #: the banded form: the upper triangle of E_a's shape-shape block (``k_band`` among the values) at ``flat_band``
+    #: in symmetric band storage of half bandwidth ``half_band`` (n_shape columns), the rest (pressure row and
+    #: column) at ``k_border`` in the dense (n_a, n_a) ``flat_border`` (its shape-shape block unused)
+    half_band: int
+    k_band: np.ndarray
+    flat_band: np.ndarray
+    k_border: np.ndarray
+    flat_border: np.ndarray
 
 
 class BalloonDAE:
@@ -315,11 +325,13 @@ class BalloonDAE:
         return J
 
     # ------------------------------------------------------------------ consistent start
-    def dashpot_push(self, t, y, dense: bool = False) -> "DashpotPush":
+    def dashpot_push(self, t, y, dense: bool = False, banded: bool = False) -> "DashpotPush":
         """d/dt of the algebraic rows at (t, y) along the dashpots' rates: E_a a' + push = 0 gives the algebraic
         derivatives (:meth:`consistent_yp`), and [E_a, push] is the arclength leg's system (transient/fold.py).
-        ``dense``: the stiffness as a dense array (small systems). Either form comes straight from the Jacobian's
-        CSC values through index maps fixed with the pattern (no n x n matrix built and sliced per call)."""
+        The stiffness E_a as a CSC matrix, or ``dense`` as a dense array (small systems), or ``banded`` as a
+        :class:`~dedae.discrete.bordered.BorderedBand` (the shape block banded, the pressure row and column its
+        border). Each form comes straight from the Jacobian's CSC values through index maps fixed with the
+        pattern (no n x n matrix built and sliced per call)."""
         L = self.layout
         mem = self.membrane
         q = self.split(y)[0]
@@ -331,7 +343,9 @@ class BalloonDAE:
         data[:] = 0.0
         self._fill(t, y, 0.0, data, self._map, evaluated)
         values = data[maps.k_aa]
-        if dense:
+        if banded:
+            stiffness = self._banded_stiffness(maps, values)
+        elif dense:
             stiffness = np.zeros((maps.n_a, maps.n_a))
             np.put(stiffness, maps.flat_aa, values)
         else:
@@ -341,6 +355,18 @@ class BalloonDAE:
         # explicit time dependence only through phi(t), in the force rows (the first n_shape algebraic ones)
         push[: L.n_shape] += mem.electric_gradient(q, self.voltage(t)) * self.voltage.rate_at(t)
         return DashpotPush(stiffness=stiffness, push=push, rates=rates)
+
+    @staticmethod
+    def _banded_stiffness(maps: "_PushMaps", values) -> BorderedBand:
+        hb, n_s, n_a = maps.half_band, maps.n_shape, maps.n_a
+        m = n_a - n_s
+        band = np.zeros((hb + 1) * n_s)
+        band[maps.flat_band] = values[maps.k_band]
+        border = np.zeros(n_a * n_a)
+        border[maps.flat_border] = values[maps.k_border]
+        border = border.reshape(n_a, n_a)
+        return BorderedBand(band.reshape(hb + 1, n_s), border[:n_s, n_s:], border[n_s:, :n_s],
+                            np.ascontiguousarray(border[n_s:, n_s:]))
 
     def _push_maps(self) -> "_PushMaps":
         """Where E_a's entries and E_zeta's lie among the Jacobian's CSC values (fixed with the pattern)."""
@@ -356,7 +382,16 @@ class BalloonDAE:
             ad = (ra >= 0) & (cd >= 0)
             n_a = len(L.algebraic)
             order = np.lexsort((ra[aa], ca[aa]))  # E_a's entries in CSC order of its local numbering
+            # banded form: the algebraic unknowns are the shape (0 .. n_shape - 1) then the pressure
+            n_s = L.n_shape
+            r_aa, c_aa = ra[aa], ca[aa]
+            shape_block = (r_aa < n_s) & (c_aa < n_s)
+            upper = shape_block & (r_aa <= c_aa)  # the shape block is symmetric (the residual is a gradient)
+            half = int(np.max(c_aa[upper] - r_aa[upper]))
             self._push_maps_cache = _PushMaps(
+                n_shape=n_s, half_band=half, k_band=np.flatnonzero(upper),
+                flat_band=(half + r_aa[upper] - c_aa[upper]) * n_s + c_aa[upper],
+                k_border=np.flatnonzero(~shape_block), flat_border=r_aa[~shape_block] * n_a + c_aa[~shape_block],
                 n_a=n_a, k_aa=np.flatnonzero(aa), flat_aa=ra[aa] * n_a + ca[aa], k_ad=np.flatnonzero(ad),
                 row_ad=ra[ad], col_ad=cd[ad], csc_order=order, csc_indices=ra[aa][order].astype(np.int32),
                 csc_indptr=np.concatenate([[0], np.cumsum(np.bincount(ca[aa], minlength=n_a))]).astype(np.int32),

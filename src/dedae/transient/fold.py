@@ -29,6 +29,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.optimize import brentq
 
+from dedae.discrete.bordered import BorderedBand, NotConverged, solve_bordered
 from dedae.model.material import InadmissibleState
 from dedae.transient.dae import BalloonDAE
 
@@ -86,6 +87,7 @@ class ArclengthLeg:
         self.w = mass / np.sum(mass)  # |q_s|_M^2 = sum w q_s^2: the area-weighted mean square
         self.orient = None  # the last tangent: borders the system (any row not orthogonal to the tangent works)
         self.evaluations = 0
+        self.direct_solves = 0  # tangents whose banded solve did not converge (solved whole instead)
         self._cache = (None, None)
 
     def tangent(self, Y):
@@ -102,9 +104,8 @@ class ArclengthLeg:
         if not np.all(np.isfinite(res)):
             raise InadmissibleState("Gent lock or non-positive stretch on the arclength leg")
         E = res[alg]
-        dense = dae.small
-        d = dae.dashpot_push(t, y, dense=dense)
-        r, Jaa, b = d.rates, d.stiffness, d.push
+        d = dae.dashpot_push(t, y, banded=True)
+        r, b = d.rates, d.push
         na = len(alg)
         if self.orient is None:
             row = np.zeros(na + 1)
@@ -114,14 +115,11 @@ class ArclengthLeg:
         rhs = np.zeros((na + 1, 2))
         rhs[-1, 0] = 1.0
         rhs[:na, 1] = -E
-        if dense:  # small systems: one LAPACK solve for both right-hand sides (the sparse path is Python-bound)
-            A = np.empty((na + 1, na + 1))
-            A[:na, :na] = Jaa
-            A[:na, na] = b
-            A[na] = row
-            sol = np.linalg.solve(A, rhs)
-        else:
-            sol = spla.splu(bordered_csc(Jaa, b, row)).solve(rhs)
+        try:
+            sol = solve_bordered(with_border(d.stiffness, b, row), rhs)
+        except NotConverged:
+            self.direct_solves += 1
+            sol = self._solve_directly(t, y, b, row, rhs)
         ta, corr = sol[:, 0].copy(), sol[:, 1].copy()
         norm = np.sqrt(ta[-1] ** 2 + float(self.w @ ta[:n_s] ** 2))
         ta /= norm
@@ -137,6 +135,35 @@ class ArclengthLeg:
         self.evaluations += 1
         self._cache = (key, (dY, cY))
         return dY, cY
+
+
+    def _solve_directly(self, t, y, b, row, rhs) -> np.ndarray:
+        """The bordered system by one LU of the whole matrix (dense for small systems, SuperLU above): where block
+        elimination on the banded shape block does not reach roundoff."""
+        dae = self.dae
+        na = len(self.alg)
+        Jaa = dae.dashpot_push(t, y, dense=dae.small).stiffness
+        if dae.small:
+            A = np.empty((na + 1, na + 1))
+            A[:na, :na] = Jaa
+            A[:na, na] = b
+            A[na] = row
+            return np.linalg.solve(A, rhs)
+        return spla.splu(bordered_csc(Jaa, b, row)).solve(rhs)
+
+
+def with_border(stiffness: BorderedBand, column: np.ndarray, row: np.ndarray) -> BorderedBand:
+    """E_a (its shape block banded, the pressure its border) bordered once more by the leg's ``column`` (the
+    dashpots' push) and tangent ``row``: [[E_a, column], [row]]."""
+    n = stiffness.n
+    m = stiffness.D.shape[0]
+    B = np.column_stack([stiffness.B, column[:n]])
+    C = np.vstack([stiffness.C, row[None, :n]])
+    D = np.empty((m + 1, m + 1))
+    D[:m, :m] = stiffness.D
+    D[:m, m] = column[n:]
+    D[m] = row[n:]
+    return BorderedBand(stiffness.band, B, C, D)
 
 
 class _IndicatorWatch:

@@ -97,6 +97,36 @@ def test_dashpot_push_is_the_jacobian_sliced():
             E = d.stiffness.toarray() if hasattr(d.stiffness, "toarray") else d.stiffness
             assert np.array_equal(E, J[:, L.algebraic])
             assert np.allclose(d.push, push, rtol=1e-13, atol=1e-13 * np.max(np.abs(push)))
+        # banded: the shape block's upper triangle mirrored (symmetric to roundoff), the pressure its border
+        E = J[:, L.algebraic]
+        banded = dae.dashpot_push(t, y, banded=True).stiffness
+        assert np.allclose(banded.toarray(), E, rtol=0, atol=1e-13 * np.max(np.abs(E)))
+        n = L.n_shape
+        assert np.array_equal(banded.B, E[:n, n:]) and np.array_equal(banded.C, E[n:, :n])
+
+
+def test_the_legs_banded_tangent_is_the_direct_solves():
+    """The arclength leg's tangent and correction by block elimination on the banded shape block are those of a
+    pivoted LU of the whole bordered system, at 10 cells (dense LU) and 100 cells (SuperLU)."""
+    from dedae.transient.fold import ArclengthLeg, with_border
+
+    mat = Material.paper(0.5, 270.0)
+    for cells in (10, 100):
+        grid = Grid.graded(cells)
+        mem = Membrane(grid, mat)
+        q = inflate(Membrane(grid, mat.short_time()), 1.5).q
+        dae = BalloonDAE(mem, FixedAir.through(1.5, mem.volume(q), 300.0), VoltageProgram("ramp", rate=1.0))
+        z = 0.01 * np.random.default_rng(1).standard_normal((2, 1, cells))
+        y = dae.pack(q, z[0], z[1])
+        leg = ArclengthLeg(dae)
+        d = dae.dashpot_push(0.1, y, banded=True)
+        row = np.random.default_rng(2).standard_normal(len(dae.layout.algebraic) + 1)
+        rhs = np.random.default_rng(3).standard_normal((len(row), 2))
+        from dedae.discrete.bordered import solve_bordered
+
+        banded = solve_bordered(with_border(d.stiffness, d.push, row), rhs)
+        direct = leg._solve_directly(0.1, y, d.push, row, rhs)
+        assert np.allclose(banded, direct, rtol=0, atol=1e-10 * np.max(np.abs(direct)))
 
 
 def test_lyapunov_potential_never_increases_and_gas_law_holds():

@@ -1,0 +1,67 @@
+"""Bordered banded solves (discrete/bordered.py): block elimination on the banded L D L^T with refinement."""
+
+import numpy as np
+import pytest
+
+from dedae.discrete.bordered import BorderedBand, NotConverged, solve_bordered
+
+
+def _system(n=60, hb=3, m=2, seed=0, smallest=None):
+    """A symmetric banded S (optionally with one eigenvalue moved to ``smallest``: nearly singular, or exactly
+    zero) bordered by random dense rows and columns, the bordered matrix itself regular."""
+    rng = np.random.default_rng(seed)
+    S = np.zeros((n, n))
+    for o in range(hb + 1):
+        v = rng.standard_normal(n - o)
+        S[np.arange(n - o), np.arange(o, n)] = v
+        S[np.arange(o, n), np.arange(n - o)] = v
+    S += np.diag(np.full(n, 4.0 * hb))
+    if smallest is not None:  # a diagonal shift keeps the band and moves the lowest eigenvalue to ``smallest``
+        S -= (np.linalg.eigvalsh(S)[0] - smallest) * np.eye(n)
+    band = np.zeros((hb + 1, n))
+    for o in range(hb + 1):
+        band[hb - o, o:] = S[np.arange(n - o), np.arange(o, n)]
+    B, C, D = rng.standard_normal((n, m)), rng.standard_normal((m, n)), rng.standard_normal((m, m))
+    return BorderedBand(band, B, C, D)
+
+
+def test_the_storage_is_the_matrix():
+    system = _system(n=12, hb=3, m=1)
+    A = system.toarray()
+    assert np.array_equal(A[:12, :12], A[:12, :12].T)
+    assert np.all(A[:12, :12][np.abs(np.subtract.outer(np.arange(12), np.arange(12))) > 3] == 0)
+
+
+@pytest.mark.parametrize("smallest", [None, 1e-3, 1e-9])
+@pytest.mark.parametrize("m", [1, 2])
+def test_solve_matches_a_pivoted_dense_solve_also_next_to_a_singular_band(m, smallest):
+    """Regular S, and S one eigenvalue from singular (1e-3, 1e-9, where elimination alone loses ~7 digits):
+    the refined solution is the dense LU's to roundoff of the whole (regular) bordered matrix."""
+    system = _system(m=m, smallest=smallest, seed=3)
+    A = system.toarray()
+    rhs = np.random.default_rng(1).standard_normal((A.shape[0], 2))
+    x = solve_bordered(system, rhs)
+    exact = np.linalg.solve(A, rhs)
+    cond = np.linalg.cond(A)
+    assert np.max(np.abs(x - exact)) <= 1e3 * cond * np.finfo(float).eps * np.max(np.abs(exact))
+
+
+def test_refinement_is_what_makes_the_nearly_singular_case_exact(monkeypatch):
+    """Without refinement sweeps, elimination next to a singular S misses roundoff and says so."""
+    import dedae.discrete.bordered as bordered
+
+    system = _system(m=2, smallest=1e-9, seed=3)
+    rhs = np.random.default_rng(1).standard_normal((system.toarray().shape[0], 2))
+    monkeypatch.setattr(bordered, "REFINEMENTS", 0)
+    with pytest.raises(NotConverged):
+        solve_bordered(system, rhs)
+
+
+def test_a_zero_pivot_is_reported_not_hidden():
+    """S exactly singular in its leading entry: no factorisation without pivoting, NotConverged (the caller then
+    solves the whole matrix), never a wrong answer."""
+    system = _system(n=20, m=1)
+    band = system.band.copy()
+    band[-1, 0] = 0.0  # S[0, 0] = 0
+    with pytest.raises(NotConverged):
+        solve_bordered(BorderedBand(band, system.B, system.C, system.D), np.ones((21, 1)))
