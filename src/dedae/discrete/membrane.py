@@ -17,7 +17,7 @@ from numba import njit
 
 from dedae.discrete.grid import Grid
 from dedae.discrete.sparse import csc_scatter
-from dedae.model.material import Material, PointResponse, response
+from dedae.model.material import Material, PointResponse, response_kernel, response
 
 THIRD_PI = np.pi / 3.0
 _NO_BLOCKS = np.empty((0, 4, 4))
@@ -120,6 +120,50 @@ def _cell_kernel(x, z, dx, dz, length, l1, l2, dX, X_sum, weight, S1, S2, H11, H
         vhess[j, 2, 1] = vhess[j, 1, 2] = THIRD_PI * (xa + 2.0 * xb)
         vhess[j, 2, 3] = vhess[j, 3, 2] = -THIRD_PI * (xa + 2.0 * xb)
     return V
+
+
+@njit(cache=True)
+def cell_terms_kernel(q, z1, z2, phi, hessian, dX, X_sum, weight, k, jlim, shares, jlims, nodes, cells, point,
+                      branch, dl1, dl2, grad, hess, vgrad, vhess):
+    """:meth:`Membrane.cell_terms` in one compiled pass into the caller's arrays: kinematics (``nodes``,
+    ``cells``), response (``point``, ``branch``), local derivatives; returns the enclosed volume."""
+    _kinematics_kernel(q, dX, X_sum, nodes, cells)
+    response_kernel(cells[3], cells[4], z1, z2, k, jlim, shares, jlims, phi, hessian, point, branch)
+    if hessian:
+        H11, H12, H22 = point[4], point[5], point[6]
+    else:  # unread without the Hessian
+        H11 = H12 = H22 = point[1]
+    return _cell_kernel(nodes[0], nodes[1], cells[0], cells[1], cells[2], cells[3], cells[4], dX, X_sum, weight,
+                        point[1], point[2], H11, H12, H22, hessian, dl1, dl2, grad, hess, vgrad, vhess)
+
+
+@njit(cache=True)
+def force_kernel(q, z1, z2, phi, p, dX, X_sum, weight, dofs, k, jlim, shares, jlims, nodes, cells, point, branch,
+                 dl1, dl2, grad, vgrad, no_blocks, force):
+    """grad F - p grad V at q (the DAE's force rows, module docstring) into ``force``, in one compiled pass: the
+    kinematics into ``nodes``/``cells``, the response into ``point``/``branch`` (branch[0..1]: each branch's
+    stresses, for the dashpot rates), the local gradients into ``dl1``, ``dl2``, ``grad``, ``vgrad`` (the work
+    arrays of :meth:`Membrane.cell_terms`, preallocated by the caller; ``no_blocks`` an empty (0, 4, 4) array).
+    Returns the enclosed volume."""
+    _kinematics_kernel(q, dX, X_sum, nodes, cells)
+    response_kernel(cells[3], cells[4], z1, z2, k, jlim, shares, jlims, phi, False, point, branch)
+    V = _cell_kernel(nodes[0], nodes[1], cells[0], cells[1], cells[2], cells[3], cells[4], dX, X_sum, weight,
+                     point[1], point[2], point[1], point[1], point[1], False, dl1, dl2, grad, no_blocks, vgrad,
+                     no_blocks)
+    force[:] = 0.0
+    for j in range(dX.size):
+        for a in range(4):
+            d = dofs[j, a]
+            if d >= 0:
+                force[d] += grad[j, a] - p * vgrad[j, a]
+    return V
+
+
+def _dashpot_field(zeta, nb: int, n: int) -> np.ndarray:
+    """The dashpot log-stretches as a contiguous (branches, cells) array (None: all zero)."""
+    if zeta is None:
+        return np.zeros((nb, n))
+    return np.ascontiguousarray(np.asarray(zeta, dtype=float).reshape(nb, n))
 
 
 def _frustums(x, z, hessian: bool = True):
@@ -249,20 +293,27 @@ class Membrane:
 
     # ---------------------------------------------------------------- energy
     def cell_terms(self, q, zeta1=None, zeta2=None, phi: float = 0.0, hessian: bool = True) -> CellTerms:
-        """Local energy derivatives of every cell (docs/numerics.md: the residual is the exact gradient)."""
-        kin = self.kinematics(q)
-        resp = response(self.material, kin.l1, kin.l2, zeta1, zeta2, phi, second=hessian)
+        """Local energy derivatives of every cell (docs/numerics.md: the residual is the exact gradient), in one
+        compiled pass (:func:`cell_terms_kernel`) into fresh arrays."""
         N = self.grid.cells
+        mat = self.material
+        nb = mat.n_branches
+        shares, jlims = mat.branch_arrays()
+        nodes = np.empty((2, N + 1))
+        cells = np.empty((5, N))
+        point = np.empty((7 if hessian else 4, N))
+        branch = np.empty((5 if hessian else 2, nb, N))
         dl1 = np.empty((N, 4))
         dl2 = np.empty((N, 4))
         grad = np.empty((N, 4))
         vgrad = np.empty((N, 4))
         hess = np.empty((N, 4, 4)) if hessian else _NO_BLOCKS
         vhess = np.empty((N, 4, 4)) if hessian else _NO_BLOCKS
-        S1, S2 = resp.S
-        H11, H12, H22 = resp.H if hessian else (S1, S1, S1)  # unread without the Hessian
-        V = _cell_kernel(kin.x, kin.z, kin.dx, kin.dz, kin.length, kin.l1, kin.l2, self.dX, self.X_sum, self.weight,
-                         S1, S2, H11, H12, H22, hessian, dl1, dl2, grad, hess, vgrad, vhess)
+        V = cell_terms_kernel(np.asarray(q, dtype=float), _dashpot_field(zeta1, nb, N), _dashpot_field(zeta2, nb, N),
+                              float(phi), hessian, self.dX, self.X_sum, self.weight, float(mat.k), float(mat.jlim),
+                              shares, jlims, nodes, cells, point, branch, dl1, dl2, grad, hess, vgrad, vhess)
+        kin = Kinematics(nodes[0], nodes[1], cells[0], cells[1], cells[2], cells[3], cells[4])
+        resp = PointResponse.of_arrays(point, branch, hessian)
         if not hessian:
             hess = vhess = None
         return CellTerms(kin, resp, dl1, dl2, grad, hess, V, vgrad, vhess)

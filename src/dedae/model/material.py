@@ -141,6 +141,14 @@ class PointResponse:
     branch_h: tuple
     lock: np.ndarray
 
+    @classmethod
+    def of_arrays(cls, point, branch, second: bool) -> "PointResponse":
+        """From :func:`response_kernel`'s output arrays (views, not copies)."""
+        pt, br = point, branch
+        if second:
+            return cls(pt[0], (pt[1], pt[2]), (pt[4], pt[5], pt[6]), (br[0], br[1]), (br[2], br[3], br[4]), pt[3])
+        return cls(pt[0], (pt[1], pt[2]), None, (br[0], br[1]), None, pt[3])
+
 
 def response(material: Material, l1, l2, zeta1=None, zeta2=None, phi: float = 0.0,
              second: bool = True) -> PointResponse:
@@ -159,15 +167,12 @@ def response(material: Material, l1, l2, zeta1=None, zeta2=None, phi: float = 0.
     shares, jlims = material.branch_arrays()
     point = np.empty((7 if second else 4, n))
     branch = np.empty((5 if second else 2, nb, n))
-    _response_kernel(np.ascontiguousarray(l1).ravel(), np.ascontiguousarray(l2).ravel(), z1, z2,
+    response_kernel(np.ascontiguousarray(l1).ravel(), np.ascontiguousarray(l2).ravel(), z1, z2,
                      float(material.k), float(material.jlim), shares, jlims, float(phi), second, point, branch)
     if len(shape) != 1:
         point = point.reshape((point.shape[0],) + shape)
         branch = branch.reshape((branch.shape[0], nb) + shape)
-    pt, br = point, branch
-    if second:
-        return PointResponse(pt[0], (pt[1], pt[2]), (pt[4], pt[5], pt[6]), (br[0], br[1]), (br[2], br[3], br[4]), pt[3])
-    return PointResponse(pt[0], (pt[1], pt[2]), None, (br[0], br[1]), None, pt[3])
+    return PointResponse.of_arrays(point, branch, second)
 
 
 def _branch_field(zeta, nb: int, n: int) -> np.ndarray:
@@ -177,7 +182,7 @@ def _branch_field(zeta, nb: int, n: int) -> np.ndarray:
 
 
 @njit(cache=True)
-def _response_kernel(l1, l2, z1, z2, k, jlim, shares, jlims, phi, second, point, branch):
+def response_kernel(l1, l2, z1, z2, k, jlim, shares, jlims, phi, second, point, branch):
     """``response`` over points j: point[0..3] = W_hat, S1, S2, lock (+ H11, H12, H22 in point[4..6] with
     ``second``); branch[0..1] = (s1b, s2b) (+ h11b, h12b, h22b in branch[2..4])."""
     nb = shares.size

@@ -21,7 +21,7 @@ import scipy.sparse as sp
 from numba import njit
 
 from dedae.discrete.bordered import BorderedBand
-from dedae.discrete.membrane import Membrane
+from dedae.discrete.membrane import Membrane, force_kernel
 from dedae.discrete.sparse import csc_scatter
 from dedae.model.loading import FixedAir, VoltageProgram
 from dedae.model.material import dashpot_rates
@@ -127,6 +127,50 @@ def _jacobian_kernel(hess, vhess, p, valid, dl1, dl2, l1, l2, w, h11, h12, h22, 
         k += 1
 
 
+@njit(cache=True)
+def _residual_kernel(q, z1, z2, yp, phi, p, dX, X_sum, weight, dofs, k, jlim, shares, jlims, nodes, cells, point,
+                     branch, dl1, dl2, grad, vgrad, no_blocks, force, viscosity, n_shape, n_zeta, fixed_air,
+                     content, chamber_volume, kappa, p_atm, res):
+    """The DAE residual (BalloonDAE.residual) in one pass: the membrane's force rows (discrete.membrane.force_kernel),
+    the dashpot rows zeta' - (s_i - s_j / 2) / (3 eta) per branch and cell, the gas law p - p_gas(V)."""
+    V = force_kernel(q, z1, z2, phi, p, dX, X_sum, weight, dofs, k, jlim, shares, jlims, nodes, cells, point,
+                     branch, dl1, dl2, grad, vgrad, no_blocks, force)
+    res[:n_shape] = force
+    nb, nc = z1.shape
+    for b in range(nb):
+        three_eta = 3.0 * viscosity[b]  # as model.material.dashpot_rates rounds it: yp = rates gives exact zeros
+        for j in range(nc):
+            s1 = branch[0, b, j]
+            s2 = branch[1, b, j]
+            i = b * nc + j
+            res[n_shape + i] = yp[n_shape + i] - (s1 - 0.5 * s2) / three_eta
+            res[n_shape + n_zeta + i] = yp[n_shape + n_zeta + i] - (s2 - 0.5 * s1) / three_eta
+    if fixed_air:
+        res[n_shape + 2 * n_zeta] = p - (content * (V + chamber_volume) ** (-kappa) - p_atm)
+
+
+@dataclass(frozen=True)
+class _ResidualWork:
+    """The residual kernel's fixed arguments and work arrays: ``membrane`` (grid, material and per-cell work
+    arrays, in force_kernel's order) and ``gas`` (content, chamber volume, exponent, p_atm of fixed air)."""
+
+    membrane: tuple
+    gas: tuple
+
+    @classmethod
+    def of(cls, membrane: Membrane, fixed_air) -> "_ResidualWork":
+        N = membrane.grid.cells
+        mat = membrane.material
+        shares, jlims = mat.branch_arrays()
+        arrays = (membrane.dX, membrane.X_sum, membrane.weight, np.ascontiguousarray(membrane.dofs),
+                  float(mat.k), float(mat.jlim), shares, jlims, np.empty((2, N + 1)), np.empty((5, N)),
+                  np.empty((4, N)), np.empty((2, mat.n_branches, N)), np.empty((N, 4)), np.empty((N, 4)),
+                  np.empty((N, 4)), np.empty((N, 4)), np.empty((0, 4, 4)), np.empty(membrane.n))
+        gas = ((float(fixed_air.content), float(fixed_air.chamber_volume), float(fixed_air.kappa),
+                float(fixed_air.p_atm)) if fixed_air is not None else (0.0, 0.0, 1.0, 0.0))
+        return cls(arrays, gas)
+
+
 @dataclass(frozen=True)
 class DashpotPush:
     """The algebraic rows' sensitivity at one state (:meth:`BalloonDAE.dashpot_push`): ``stiffness`` E_a (the
@@ -179,7 +223,9 @@ class BalloonDAE:
         self.layout = Layout(membrane.n, mat.n_branches, membrane.grid.cells, self.fixed_air)
         self.eta = np.array([b.viscosity for b in mat.branches])[:, None]
         self._rate_factor = 1.0 / (3.0 * self.eta[:, 0])  # d zeta/dt = (s_i - s_j / 2) / (3 eta) (paper 2.12-2.14)
+        self._viscosity = np.ascontiguousarray(self.eta[:, 0])
         self._build_pattern()
+        self._work = _ResidualWork.of(membrane, gas if self.fixed_air else None)
         self._dense_index = None  # flat positions of the CSC values in a dense array (jacobian_dense)
         self._push_maps_cache = None  # dashpot_push's index maps into the CSC values (_push_maps)
 
@@ -226,15 +272,15 @@ class BalloonDAE:
         return ct, self.pressure_of(t, y)
 
     def residual(self, t, y, yp, res):
+        """F(t, y, y') into ``res``: the force rows grad F - p grad V, the dashpots' rows zeta' - r (paper
+        2.12-2.14) and, at fixed air, the gas law (2.19), in one compiled pass (:func:`_residual_kernel`) over
+        work arrays allocated once: IDA calls this at every Newton iteration."""
         L = self.layout
-        mem = self.membrane
-        ct, p = self._evaluate(t, y, hessian=False)
-        res[: L.n_shape] = mem.assemble_vector(ct.grad - p * ct.vgrad)
-        r1, r2 = dashpot_rates(mem.material, ct.resp)
-        res[L.zeta1] = yp[L.zeta1] - r1.ravel()
-        res[L.zeta2] = yp[L.zeta2] - r2.ravel()
-        if self.fixed_air:
-            res[L.ip] = p - float(self.gas.pressure(ct.volume))
+        w = self._work
+        p = float(y[L.ip]) if self.fixed_air else float(self.gas.value)
+        _residual_kernel(y[: L.n_shape], y[L.zeta1].reshape(L.n_branches, L.n_cells),
+                         y[L.zeta2].reshape(L.n_branches, L.n_cells), yp, float(self.voltage(t)), p, *w.membrane,
+                         self._viscosity, L.n_shape, L.n_branches * L.n_cells, self.fixed_air, *w.gas, res)
 
     # ------------------------------------------------------------------ Jacobian
     def _build_pattern(self):

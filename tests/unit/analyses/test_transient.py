@@ -369,3 +369,38 @@ def test_bordered_csc_is_bmat():
     got = bordered_csc(E, b, row)
     assert np.array_equal(got.toarray(), ref.toarray())
     got.check_format(full_check=True)
+
+
+def test_compiled_residual_is_the_composed_one():
+    """BalloonDAE.residual (one compiled pass) is the residual composed from the stages it fuses (the membrane's
+    cell terms assembled, the material's dashpot rates, the gas law), for one and two branches, adiabatic fixed
+    air and pressure control, with random dashpots and yp."""
+    from dedae.model.loading import Pressure
+    from dedae.model.material import dashpot_rates
+
+    for mat in (Material.paper(0.5, 270.0),
+                Material(k=0.3, jlim=270.0, branches=(Branch(0.4, 200.0, 1.0), Branch(0.3, 270.0, 5.0)))):
+        grid = Grid.graded(16)
+        mem = Membrane(grid, mat)
+        q = inflate(Membrane(grid, mat.short_time()), 1.5).q
+        for gas in (FixedAir.through(1.5, mem.volume(q), 300.0, kappa=1.4), Pressure(1.5)):
+            dae = BalloonDAE(mem, gas, VoltageProgram("ramp", rate=1.0))
+            L = dae.layout
+            rng = np.random.default_rng(5)
+            z = 0.05 * rng.standard_normal((2, mat.n_branches, grid.cells))
+            y, t = dae.pack(q, z[0], z[1]), 0.13
+            yp = rng.standard_normal(y.size)
+            ct = mem.cell_terms(q, z[0], z[1], dae.voltage(t), hessian=False)
+            p = dae.pressure_of(t, y)
+            composed = np.zeros(L.size)
+            composed[: L.n_shape] = mem.assemble_vector(ct.grad - p * ct.vgrad)
+            r1, r2 = dashpot_rates(mat, ct.resp)
+            composed[L.zeta1] = yp[L.zeta1] - r1.ravel()
+            composed[L.zeta2] = yp[L.zeta2] - r2.ravel()
+            if dae.fixed_air:
+                composed[L.ip] = p - float(gas.pressure(ct.volume))
+            compiled = np.full(L.size, np.nan)
+            dae.residual(t, y, yp, compiled)
+            assert np.allclose(compiled, composed, rtol=0, atol=1e-14 * np.max(np.abs(composed)))
+            dashpot_rows = np.r_[L.zeta1, L.zeta2]  # rounded as the material rounds them (consistent_yp)
+            assert np.array_equal(compiled[dashpot_rows], composed[dashpot_rows])
