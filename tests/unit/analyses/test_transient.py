@@ -404,3 +404,29 @@ def test_compiled_residual_is_the_composed_one():
             assert np.allclose(compiled, composed, rtol=0, atol=1e-14 * np.max(np.abs(composed)))
             dashpot_rows = np.r_[L.zeta1, L.zeta2]  # rounded as the material rounds them (consistent_yp)
             assert np.array_equal(compiled[dashpot_rows], composed[dashpot_rows])
+
+
+def test_sundials_messages_stay_off_stdout(capsys, caplog):
+    """scikit-sundae prints SUNDIALS' error messages on stdout; inside a segment's steps they go to the debug
+    log instead (a run recovers from or reports the failure itself; ``dedae run`` prints its summary there)."""
+    import logging
+
+    import sksundae as sun
+
+    from dedae.transient.segment import sundials_messages
+
+    def blow_up(t, y, yp, r):  # y' = y^2 from y = 1: no solution past t = 1, too many steps on the way
+        r[0] = yp[0] - y[0] ** 2
+
+    def failing_step():
+        solver = sun.ida.IDA(blow_up, max_num_steps=5)
+        solver.init_step(0.0, np.array([1.0]), np.array([1.0]))
+        return solver.step(10.0, method="normal")
+
+    assert failing_step().status < 0
+    assert "mxstep" in capsys.readouterr().out  # what scikit-sundae does on its own
+    with caplog.at_level(logging.DEBUG, logger="dedae"), sundials_messages():
+        result = failing_step()
+    assert result.status < 0 and "max_num_steps" in result.message  # the failure itself still comes back
+    assert capsys.readouterr().out == ""
+    assert any("SUNDIALS" in r.getMessage() and "mxstep" in r.getMessage() for r in caplog.records)
