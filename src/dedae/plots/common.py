@@ -89,6 +89,13 @@ def release(fig) -> None:
         pass
 
 
+def legend(ax, **kw):
+    """A legend of what is drawn, none when nothing drawn carries a label (matplotlib would warn)."""
+    handles, _ = ax.get_legend_handles_labels()
+    if handles:
+        ax.legend(loc=kw.pop("loc", "best"), fontsize=kw.pop("fontsize", "small"), **kw)
+
+
 def palette(n: int) -> list:
     """n distinguishable colours: tab10 up to ten, viridis beyond."""
     from matplotlib import colormaps

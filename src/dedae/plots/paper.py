@@ -108,7 +108,7 @@ def _vt(ax, items, marks=None):
     ax.set_xlabel(C.LABEL_T)
     ax.set_ylabel(C.LABEL_V)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="x-small", loc="best")
+    C.legend(ax, fontsize="x-small", loc="best")
 
 
 def _profiles(ax, res, idx, styles=None, cmap_offset=0, label_fn=None):
@@ -128,7 +128,7 @@ def _profiles(ax, res, idx, styles=None, cmap_offset=0, label_fn=None):
     ax.set_xlabel(C.LABEL_X)
     ax.set_ylabel(C.LABEL_Z)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize="x-small", loc="upper right", ncol=1)
+    C.legend(ax, fontsize="x-small", loc="upper right", ncol=1)
 
 
 def _shape_times(res, k=6) -> list[int]:
@@ -194,7 +194,7 @@ def _field_panels(axes, items, names=("l1", "l2", "sigma1", "sigma2")):
         ax.set_ylabel(C.LABEL_CELL.get(name, name))
         ax.set_xlabel(C.LABEL_XREF)
         ax.grid(alpha=0.3)
-    np.ravel(axes)[0].legend(fontsize="x-small", loc="best")
+    C.legend(np.ravel(axes)[0], fontsize="x-small", loc="best")
 
 
 # ============================================================================================ figures
@@ -410,7 +410,7 @@ def fig10(runs, notes=None, ax=None):
         a.set_ylabel(r"stretch $\lambda$, dashpot stretch $\xi$")
         a.set_title(f"{tag} fig. 10: Vc = {vc}", fontsize="small")
         a.grid(alpha=0.3)
-        a.legend(fontsize="x-small")
+        C.legend(a, fontsize="x-small")
     return C.finish(fig, owned)
 
 
@@ -435,7 +435,7 @@ def fig11(runs, notes=None, ax=None):
             a.set_xlabel(C.LABEL_XREF)
             a.grid(alpha=0.3)
             a.set_title(f"({'abcd'[2 * row + col]}) phi = {phi:g}, Vc = 275", fontsize="small")
-        axes[row, 0].legend(fontsize="x-small")
+        C.legend(axes[row, 0], fontsize="x-small")
     return C.finish(fig, owned)
 
 
@@ -476,7 +476,7 @@ def ramp_volume_voltage(runs, vc, fig_no, ax=None):
     a.set_ylabel(C.LABEL_V)
     a.grid(alpha=0.3)
     a.plot([], [], "*", color="0.5", mec="k", ms=9, label="steepest growth max dV/dphi (run's critical)")
-    a.legend(fontsize="x-small", loc="upper left")
+    C.legend(a, fontsize="x-small", loc="upper left")
     a.set_title(f"fig. {fig_no}: voltage ramps, Vc = {vc}, p0 = 1.9", fontsize="small")
     return C.finish(fig, owned)
 

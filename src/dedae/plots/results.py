@@ -25,7 +25,7 @@ import numpy as np
 
 from dedae.plots.access import (array, events_of, fmt, interp_at, jump_values, label_t,
                                 jump_pairs, mirror, n_out, no_data, output_times, plot_series, scalar, segments, valid_index)
-from dedae.plots.common import (LABEL_CELL, LABEL_P, LABEL_PHI, LABEL_T, LABEL_V, LABEL_X, LABEL_XREF, LABEL_Z,
+from dedae.plots.common import (legend, LABEL_CELL, LABEL_P, LABEL_PHI, LABEL_T, LABEL_V, LABEL_X, LABEL_XREF, LABEL_Z,
                                 SYM_PHI, finish, on_axes, palette, release, save)
 
 #: at most this many profiles in one shapes / stress figure (start and end always kept)
@@ -168,16 +168,9 @@ def plot_volume_time(result, path=None, *, ax=None, dpi=None):
             ax.plot([te], [Vb], marker="o", ms=4, color="C0")
             ax.plot([te], [Va], marker="o", ms=4, mfc="white", color="C0")
         _mark_events(ax, result, t, V, xname="t")
-        _legend(ax)
+        legend(ax)
     _finish(ax, result, LABEL_T, LABEL_V)
     return finish(fig, owned, path, dpi)
-
-
-def _legend(ax, **kw):
-    """A legend of what is drawn, none when nothing drawn carries a label."""
-    handles, labels = ax.get_legend_handles_labels()
-    if handles:
-        ax.legend(loc=kw.pop("loc", "best"), fontsize=kw.pop("fontsize", "small"), **kw)
 
 
 _EVENT_STYLE = {
@@ -275,7 +268,7 @@ def plot_shapes(result, path=None, times=None, *, ax=None, dpi=None):
                 ax.plot(X, Z, ls=ls, color=cols[g], lw=1.5, label=label_t(result, i) + tag)
             ax.axhline(0.0, color="0.5", lw=0.8)
             ax.set_aspect("equal", adjustable="datalim")
-            _legend(ax, fontsize="x-small", ncol=2 if len(sel) > 5 else 1)
+            legend(ax, fontsize="x-small", ncol=2 if len(sel) > 5 else 1)
         _finish(ax, result, LABEL_X, LABEL_Z)
     return finish(fig, owned, path, dpi)
 
@@ -329,7 +322,7 @@ def plot_pole_and_xi(result, path=None, *, ax=None, dpi=None):
                     color="0.4")
         for k, (ev, ib, ia) in enumerate(jump_pairs(result)):
             ax.axvline(float(ev.t), color="0.4", ls="--", lw=0.8, label="snap-through" if k == 0 else None)
-        _legend(ax)
+        legend(ax)
     _finish(ax, result, LABEL_T, r"stretch $\lambda$, dashpot stretch $\xi$")
     return finish(fig, owned, path, dpi)
 
@@ -404,7 +397,7 @@ def plot_stress_profiles(result, path=None, indices=None, *, ax=None, dpi=None):
     for ax in axes[1]:
         ax.set_xlabel(LABEL_XREF)
     if sel and n:
-        _legend(axes[0, 0], fontsize="x-small")
+        legend(axes[0, 0], fontsize="x-small")
     if owned:
         fig.suptitle(_title(result), fontsize="small")
     return finish(fig, owned, path, dpi)
@@ -457,7 +450,7 @@ def plot_volume_voltage(results, path=None, labels=None, *, ax=None, dpi=None):
     if not drawn:
         no_data(ax)
     else:
-        _legend(ax)
+        legend(ax)
     ax.set_xlabel(LABEL_PHI)
     ax.set_ylabel(LABEL_V)
     ax.grid(alpha=0.3)
@@ -578,7 +571,7 @@ def draw_pv_curves(ax, curves, gas_lines=(), xlim=None, ylim=None, colors=None, 
             ax.plot([], [], color="0.3", ls="--", label="unstable")
         if any(folds or ()):
             ax.plot([], [], color="0.3", ls="none", marker="^", mfc="none", label="pressure max / min (v)")
-        _legend(ax, fontsize="x-small")
+        legend(ax, fontsize="x-small")
     ax.set_xlabel(LABEL_V)
     ax.set_ylabel(LABEL_P)
     ax.grid(alpha=0.3)

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dedae.plots.common import LABEL_PHI, finish, on_axes, palette, release, save
+from dedae.plots.common import LABEL_PHI, finish, legend, on_axes, palette, release, save
 
 RATE = "voltage.rate"
 GRADUAL = 3.0  # steepest growth at most this many times the mean dV/dphi: a gradual rise, not an instability
@@ -101,7 +101,7 @@ def plot_critical_vs_rate(rows: list[dict], varied: list[str], path=None, *, ax=
         if drawn[which]:
             style = dict(style)
             ax.plot([], [], style.pop("fmt"), label=text, **style)
-    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    legend(ax, fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.grid(alpha=0.3, which="both")
     ax.set_title("critical voltage against ramp rate", fontsize="medium")
     return finish(fig, owned, path, dpi)
