@@ -15,6 +15,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from dedae.discrete.bordered import BorderedBand, NotConverged, solve_bordered
 from dedae.discrete.grid import Grid
 from dedae.discrete.sparse import csc_scatter
 from dedae.model.material import Material, PointResponse, response_kernel, response
@@ -345,6 +346,28 @@ class Membrane:
         vals = np.concatenate([self.hessian_values(local), column, row, [corner]])
         data = np.bincount(self._bord_map, weights=vals, minlength=self._bord_nnz)
         return sp.csc_matrix((data, self._bord_indices, self._bord_indptr), shape=(self.n + 1, self.n + 1))
+
+    def bordered_band(self, local: np.ndarray, column: np.ndarray, row: np.ndarray, corner: float) -> BorderedBand:
+        """[[H, column], [row^T, corner]] with H (symmetric, from the local Hessian blocks) in band storage: for
+        :func:`dedae.discrete.bordered.solve_bordered` (block elimination; :meth:`bordered_csc` where it fails)."""
+        return BorderedBand(self.banded_upper(local), np.reshape(column, (-1, 1)), np.reshape(row, (1, -1)),
+                            np.array([[float(corner)]]))
+
+    def solve_bordered(self, local: np.ndarray, column: np.ndarray, row: np.ndarray, corner: float,
+                       rhs: np.ndarray) -> np.ndarray:
+        """The solution of [[H, column], [row^T, corner]] x = rhs: block elimination on the banded H with
+        refinement, and a pivoted sparse LU of the whole matrix where that does not reach roundoff (H singular
+        or nearly so). NaNs where the whole matrix is singular (as scipy's spsolve gives)."""
+        try:
+            return solve_bordered(self.bordered_band(local, column, row, corner), np.reshape(rhs, (-1, 1)))[:, 0]
+        except NotConverged:
+            import warnings
+
+            import scipy.sparse.linalg as spla
+
+            with warnings.catch_warnings():  # a singular matrix: NaNs, which the callers test for
+                warnings.simplefilter("ignore", spla.MatrixRankWarning)
+                return spla.spsolve(self.bordered_csc(local, column, row, corner), rhs)
 
     def scaled_csc(self, local: np.ndarray, shift: float) -> sp.csc_matrix:
         """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).

@@ -22,7 +22,7 @@ from dedae.static.errors import NoConvergence
 from dedae.static.extrema import refine
 from dedae.static.newton import arclength_constraint, bordered_newton, newton
 from dedae.static.problem import EquilibriumProblem
-from dedae.static.stability import equilibrium_state
+from dedae.static.stability import IndicatorWarmStart, equilibrium_state
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,7 @@ class PressureArc:
         self.n = membrane.n
         self.wq = 1.0 / membrane.n  # RMS over the shape unknowns plus p
         self.prob = EquilibriumProblem(membrane, Pressure(p0), phi, zeta1, zeta2)
+        self.warm = IndicatorWarmStart()  # consecutive points are close: warm-start their indicator
 
     def terms(self, q, p):
         self.prob.gas = Pressure(p)
@@ -89,7 +90,7 @@ class PressureArc:
         rhs = np.zeros(n + 1)
         rhs[n] = 1.0
         T = self.terms(q, p)
-        t = spla.spsolve(self.prob.bordered(T, last_row=self.wq * t_prev[:n], corner=t_prev[n]), rhs)
+        t = self.prob.solve_bordered(T, rhs, last_row=self.wq * t_prev[:n], corner=t_prev[n])
         return t / self.norm(t[:n], t[n])
 
     def point(self, q, p, t, ds, tol=1e-8, max_iter=12, final_factor=None):
@@ -103,7 +104,7 @@ class PressureArc:
 
     def state(self, q, p):
         self.prob.gas = Pressure(p)
-        return equilibrium_state(self.prob, q)
+        return equilibrium_state(self.prob, q, self.warm)
 
 
 STEP_FAILURES = (NoConvergence, InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError)
@@ -313,9 +314,8 @@ def phi_at_volume(problem: EquilibriumProblem, q0, phi0: float, V_target: float,
         c = V_target - T.volume
         if prob.balanced(T.gradient, T.cells, tol) and abs(c) < 1e-12 * max(1.0, V_target):
             return q, phi
-        A = mem.bordered_csc(T.stiffness, mem.electric_gradient(q, phi), T.volume_gradient, 0.0)
         rhs = np.concatenate([-T.gradient - T.gas_stiffness * c * T.volume_gradient, [c]])
-        d = spla.spsolve(A, rhs)
+        d = mem.solve_bordered(T.stiffness, mem.electric_gradient(q, phi), T.volume_gradient, 0.0, rhs)
         if not np.all(np.isfinite(d)):
             raise NoConvergence("singular volume-controlled voltage Newton")
         t = 1.0
@@ -335,7 +335,7 @@ def locate_voltage_fold(problem: EquilibriumProblem, q, sign: float, dq_dphi=Non
     V_c = mem.volume(q)
     if dq_dphi is None:
         rphi = mem.electric_gradient(q, problem.phi)
-        dq_dphi = spla.spsolve(problem.bordered(problem.terms(q)), np.concatenate([-rphi, [0.0]]))[: len(q)]
+        dq_dphi = problem.solve_bordered(problem.terms(q), np.concatenate([-rphi, [0.0]]))[: len(q)]
     dV = float(mem.volume_gradient(q) @ dq_dphi)
     sV = 1.0 if sign * dV >= 0 else -1.0
     state = {"q": q, "phi": problem.phi}
@@ -437,8 +437,7 @@ def follow_voltage(problem: EquilibriumProblem, q0, phi_to: float, dphi: float =
         try:
             # tangent predictor dq/dphi = -(K + gamma u u^T)^-1 dR/dphi
             rphi = problem.membrane.electric_gradient(q, problem.phi)
-            A = problem.bordered(problem.terms(q))
-            dq = spla.spsolve(A, np.concatenate([-rphi, [0.0]]))[: len(q)]
+            dq = problem.solve_bordered(problem.terms(q), np.concatenate([-rphi, [0.0]]))[: len(q)]
             pred = q + sign * h * dq
             qn = newton(trial, pred)
             stn = equilibrium_state(trial, qn)

@@ -15,7 +15,6 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-import scipy.sparse.linalg as spla
 
 from dedae.model.loading import Pressure
 from dedae.static.errors import NoConvergence
@@ -74,13 +73,12 @@ def newton_step(problem: EquilibriumProblem, q, constraint: Constraint | None = 
     T = prob.terms(q) if terms is None else terms
     if constraint is None:
         c = 0.0
-        A = prob.bordered(T)
+        row, corner = None, 1.0
     else:
         c = float(constraint.value(q, p, T))
         row, corner = constraint.gradient(q, p, T)
-        A = prob.bordered(T, last_row=row, corner=corner)
     try:
-        d = spla.spsolve(A, -np.concatenate([T.gradient, [c]]))
+        d = prob.solve_bordered(T, -np.concatenate([T.gradient, [c]]), last_row=row, corner=corner)
     except Exception as exc:  # singular matrix
         raise NoConvergence(str(exc)) from exc
     if not np.all(np.isfinite(d)):

@@ -93,6 +93,15 @@ class EquilibriumProblem:
         border = gamma * terms.volume_gradient if last_row is None else last_row
         return self.membrane.bordered_csc(terms.stiffness, -terms.volume_gradient, border, corner)
 
+    def solve_bordered(self, terms: Terms, rhs, last_row=None, corner: float = 1.0,
+                       gas_stiffness: float | None = None) -> np.ndarray:
+        """The solution of :meth:`bordered`'s matrix for ``rhs`` (Membrane.solve_bordered: block elimination on
+        the banded K, a sparse LU of the whole where that fails)."""
+        gamma = terms.gas_stiffness if gas_stiffness is None else gas_stiffness
+        border = gamma * terms.volume_gradient if last_row is None else last_row
+        return self.membrane.solve_bordered(terms.stiffness, -terms.volume_gradient, border, corner,
+                                            np.asarray(rhs, dtype=float))
+
     def at(self, phi: float | None = None, gas=None) -> "EquilibriumProblem":
         """The same membrane and dashpot state at another voltage and/or gas."""
         return EquilibriumProblem(self.membrane, self.gas if gas is None else gas,

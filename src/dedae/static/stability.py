@@ -57,12 +57,13 @@ def soft_mode(mem: Membrane, terms: Terms) -> np.ndarray:
     return _soft_mode(mem, terms.stiffness, terms.volume_gradient, terms.gas_stiffness)
 
 
-def equilibrium_state(problem: EquilibriumProblem, q) -> dict:
-    """Scalars describing an equilibrium: V, p, pole stretch, indicator, Morse index, convexity, slack."""
+def equilibrium_state(problem: EquilibriumProblem, q, warm: IndicatorWarmStart | None = None) -> dict:
+    """Scalars describing an equilibrium: V, p, pole stretch, indicator, Morse index, convexity, slack.
+    ``warm``: the indicator warm-started from the previous state of a path (certified; see _indicator)."""
     T = problem.terms(q)
     mem = problem.membrane
     return {"V": T.volume, "p": T.pressure, "phi": problem.phi, "pole_stretch": mem.pole_stretch(q),
-            "stability": indicator(mem, T), "morse_index": morse_index(mem, T),
+            "stability": indicator(mem, T, warm), "morse_index": morse_index(mem, T),
             "convex": mem.is_convex(q), "slack": bool(np.min(T.cells.resp.S[0]) <= 0.0),
             "lock": float(np.max(T.cells.resp.lock)), "potential": problem.potential(q)}
 

@@ -65,3 +65,50 @@ def test_a_zero_pivot_is_reported_not_hidden():
     band[-1, 0] = 0.0  # S[0, 0] = 0
     with pytest.raises(NotConverged):
         solve_bordered(BorderedBand(band, system.B, system.C, system.D), np.ones((21, 1)))
+
+
+def _inflated_terms(cells=30):
+    from dedae.discrete.grid import Grid
+    from dedae.discrete.membrane import Membrane
+    from dedae.model.loading import Pressure
+    from dedae.model.material import Material
+    from dedae.static.descent import inflate
+    from dedae.static.problem import EquilibriumProblem
+
+    mat = Material.paper(0.5, 270.0).short_time()
+    mem = Membrane(Grid.graded(cells), mat)
+    q = inflate(mem, 1.5).q
+    prob = EquilibriumProblem(mem, Pressure(1.5), 0.1)
+    return mem, prob.terms(q)
+
+
+def test_the_membranes_bordered_solve_is_the_sparse_lu_of_its_matrix():
+    """Membrane.solve_bordered (banded block elimination) against scipy's sparse LU of bordered_csc: the
+    Newton matrix of an inflated state with the gas row, and with an arclength-like dense row."""
+    import scipy.sparse.linalg as spla
+
+    mem, T = _inflated_terms()
+    rng = np.random.default_rng(4)
+    for row, corner in ((0.3 * T.volume_gradient, 1.0), (rng.standard_normal(mem.n), 0.7)):
+        rhs = rng.standard_normal(mem.n + 1)
+        x = mem.solve_bordered(T.stiffness, -T.volume_gradient, row, corner, rhs)
+        exact = spla.spsolve(mem.bordered_csc(T.stiffness, -T.volume_gradient, row, corner), rhs)
+        assert np.allclose(x, exact, rtol=0, atol=1e-10 * np.max(np.abs(exact)))
+
+
+def test_the_membranes_bordered_solve_falls_back_to_the_sparse_lu(monkeypatch):
+    """Where block elimination does not converge, the whole matrix is solved by the sparse LU (same answer)."""
+    import scipy.sparse.linalg as spla
+
+    import dedae.discrete.membrane as membrane
+
+    mem, T = _inflated_terms()
+    rhs = np.random.default_rng(5).standard_normal(mem.n + 1)
+
+    def refuse(system, rhs):
+        raise NotConverged("forced")
+
+    monkeypatch.setattr(membrane, "solve_bordered", refuse)
+    x = mem.solve_bordered(T.stiffness, -T.volume_gradient, T.volume_gradient, 1.0, rhs)
+    exact = spla.spsolve(mem.bordered_csc(T.stiffness, -T.volume_gradient, T.volume_gradient, 1.0), rhs)
+    assert np.array_equal(x, exact)
