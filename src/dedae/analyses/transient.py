@@ -360,20 +360,45 @@ class TransientRun:
             s.past_fold *= 10.0
             self.set_state(tj, dae.pack(q_after, zj1, zj2, float(self.gas.pressure(self.mem.volume(q_after)))))
             return None
-        st_b, st_a = equilibrium_state(frozen, qf), equilibrium_state(frozen, q_after)
+        at_fold = EquilibriumProblem(self.mem, self.gas, self.voltage(t_f), zf1, zf2)
+        jump = self.other_branch_at_fold(at_fold, q_after)
+        if jump is not None:  # the jump at t_f itself, and the run on from there
+            q_after, t_after, (za1, za2), landed = jump, t_f, (zf1, zf2), at_fold
+        else:  # the landed state dt past the fold stands for it
+            t_after, (za1, za2), landed = tj, (zj1, zj2), frozen
+        st_b, st_a = equilibrium_state(landed, qf), equilibrium_state(landed, q_after)
         check = None if not scene.verify_snaps else verify_snap(
-            EquilibriumProblem(self.mem, self.gas, self.voltage(t_f), zf1, zf2), qf, frozen, q_after,
-            leg.tangent_y[: self.mem.n], V_tol=landing_tolerance(scene.rtol), V_max=scene.runaway_V)
-        rec.record_snap(t_f, self.voltage(t_f), qf, q_after, zj1, zj2, st_b, st_a, check)
+            at_fold, qf, landed, q_after, leg.tangent_y[: self.mem.n], V_tol=landing_tolerance(scene.rtol),
+            V_max=scene.runaway_V, past=frozen if landed is at_fold else None)
+        rec.record_snap(t_f, self.voltage(t_f), qf, q_after, za1, za2, st_b, st_a, check)
         s.past_fold = 0.0
         s.fold_fraction = FOLD_FRACTION
         if scene.snap == "stop":
             self.set_state(t_f, leg.y)
             return self.end("stopped: snap_through")
-        s.q, s.z1, s.z2, s.p, s.t = q_after, zj1, zj2, st_a["p"], tj
+        s.q, s.z1, s.z2, s.p, s.t = q_after, za1, za2, st_a["p"], t_after
         while s.next_output < len(self.outputs) and self.outputs[s.next_output] < s.t:
             s.next_output += 1  # outputs inside the (tiny) interval past the fold are covered by the jump states
         return None
+
+    def other_branch_at_fold(self, at_fold: EquilibriumProblem, q_landed):
+        """The state of the branch landed on at the fold's own dashpots (Newton from the landing, which is made
+        a multiple of the fold time's error past the fold so that the old branch is surely gone), or None
+        where Newton does not find it there as a stable state within 1e-3 of the landing's volume.
+
+        The landing's dashpots have moved on by dt = rtol t_f along the old branch's rates, and just after
+        a snap the new branch's volume moves fast with them: on fig. 7b's snap (80 cells) V after the jump came
+        out 230 rtol above its value at the fold (9.1061 at rtol 1e-5, 9.1038 with dt a hundred times
+        smaller, converged 9.1037)."""
+        try:
+            q = newton(at_fold, q_landed)
+            state = equilibrium_state(at_fold, q)
+        except (NoConvergence, InadmissibleState, RuntimeError, ValueError, np.linalg.LinAlgError):
+            return None
+        V_landed = self.mem.volume(q_landed)
+        if not (state["stability"] > 0 and abs(state["V"] - V_landed) <= 1e-3 * max(1.0, abs(V_landed))):
+            return None
+        return q
 
     def on_same_branch(self, leg, q_after) -> bool:
         """Whether the landing is the state of the branch the run was on: descending from it at the dashpot

@@ -122,11 +122,15 @@ class _FirstStableCrossing:
 
 
 def verify_snap(fold: EquilibriumProblem, q_fold, landed: EquilibriumProblem, q_landing, direction=None,
-                V_tol: float = 1e-5, V_max: float = 1e3, max_points: int = 4000) -> SnapCheck:
+                V_tol: float = 1e-5, V_max: float = 1e3, max_points: int = 4000,
+                past: EquilibriumProblem | None = None) -> SnapCheck:
     """Verify one snap (module docstring): ``fold`` the problem at the fold's dashpots and voltage, ``q_fold``
-    the fold state; ``landed`` the problem the landing was found in (its dashpots and voltage), ``q_landing``
-    the landing; ``direction`` the fold's null vector oriented past it (None: the soft mode downhill in
-    ``landed``). ``V_tol``: relative agreement in V (:func:`landing_tolerance`)."""
+    the fold state; ``landed`` the problem of the landing (its dashpots and voltage), ``q_landing`` the
+    landing; ``direction`` the fold's null vector oriented past it (None: the soft mode downhill in
+    ``landed``). ``V_tol``: relative agreement in V (:func:`landing_tolerance`). ``past``: where the fallback
+    descent runs when ``landed`` is the fold's own problem (at the fold the old state is still a marginal
+    equilibrium, where a descent stalls): a problem just past the fold, the descent's end continued back to
+    ``landed`` by Newton."""
     t0 = time.perf_counter()
     mem = fold.membrane
     V_f, V_l = float(mem.volume(q_fold)), float(mem.volume(q_landing))
@@ -151,7 +155,9 @@ def verify_snap(fold: EquilibriumProblem, q_fold, landed: EquilibriumProblem, q_
         return SnapCheck(ok, "curve", V_f, V_l, V_c, dV, drop, points, time.perf_counter() - t0, detail)
     record: list = []
     try:
-        q_end = land(landed, q_fold, V_max=V_max, direction=d, record=record)
+        q_end = land(landed if past is None else past, q_fold, V_max=V_max, direction=d, record=record)
+        if past is not None:
+            q_end = newton(landed, q_end)
         dV = abs(float(mem.volume(q_end)) - V_l)
         stable = indicator_exact(mem, landed.terms(q_landing)) > 0
     except STEP_FAILURES as exc:

@@ -71,7 +71,7 @@ def test_fig07_vc5000_one_snap_at_the_fold_converging_with_the_grid():
     """One snap-through, from the fold (not the false early one at V = 5.26), at 40 and 80 cells; the fold time
     and the volumes on either side converge at the discretisation's second order to the references' values
     (Richardson from 40 and 80 cells within 1e-4 in t and 1e-3 in V before the snap; the landed state's V
-    converges more slowly on these coarse grids: 9.069 and 9.104 at 40 and 80 cells, 9.1143 at 200, so its
+    converges more slowly on these coarse grids: 9.067 and 9.104 at 40 and 80 cells, 9.114 at 200, so its
     40/80 extrapolation is held to 3e-3). At rtol 1e-6, so that the tolerance's share of the fold time
     (about 1.3e-4 at rtol 1e-5: 4.41097 against 4.41110 at 80 cells) stays below the grid's."""
     found = {}
@@ -110,6 +110,23 @@ def test_fig07_vc5000_fine_grids_one_snap_within_the_references(cells, rtol):
     (snap,) = _snaps(res)
     assert snap.t == pytest.approx(FIG7_FOLD_T, abs=1e-4)
     assert snap.data["V_after"] == pytest.approx(FIG7_V_AFTER, abs=2e-3 if cells < 400 else 1e-3)
+
+
+def test_the_state_after_a_snap_is_the_other_branch_at_the_fold_itself():
+    """V after the snap is the new branch's state at the fold's own dashpots, whatever the tolerance: the
+    landing is made rtol t_f past the fold (so that the old branch is surely gone), where the new branch's
+    volume has already moved by about 230 rtol on fig. 7b (9.1061 at rtol 1e-5 against 9.1038 at 1e-7, 80
+    cells, when that landing was recorded); Newton back to the fold's dashpots removes it. The run goes on
+    from the fold time with that state (the potential still falls across the jump)."""
+    after = {}
+    for rtol in (1e-5, 1e-7):
+        res = _run("fig07_relax_fixed_vc5000", 40, rtol)
+        (snap,) = _snaps(res)
+        after[rtol] = snap.data["V_after"]
+        assert snap.data["G_after"] < snap.data["G_before"]
+        i = snap.data["index_after"]
+        assert res.t[i] == snap.t  # the state after is stored at the fold time
+    assert abs(after[1e-5] - after[1e-7]) < 2e-4, after
 
 
 @pytest.mark.slow
