@@ -9,10 +9,12 @@ dxi/dX terms that the printed eq. (2.16) omits. No 1/X and no 1/sin(theta) appea
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from numba import njit
 
 from dedae.discrete.bordered import BorderedBand, NotConverged, solve_bordered
@@ -361,10 +363,6 @@ class Membrane:
         try:
             return solve_bordered(self.bordered_band(local, column, row, corner), np.reshape(rhs, (-1, 1)))[:, 0]
         except NotConverged:
-            import warnings
-
-            import scipy.sparse.linalg as spla
-
             with warnings.catch_warnings():  # a singular matrix: NaNs, which the callers test for
                 warnings.simplefilter("ignore", spla.MatrixRankWarning)
                 return spla.spsolve(self.bordered_csc(local, column, row, corner), rhs)

@@ -87,7 +87,6 @@ class ArclengthLeg:
         self.w = mass / np.sum(mass)  # |q_s|_M^2 = sum w q_s^2: the area-weighted mean square
         self.orient = None  # the last tangent: borders the system (any row not orthogonal to the tangent works)
         self.evaluations = 0
-        self.direct_solves = 0  # tangents whose banded solve did not converge (solved whole instead)
         self._cache = (None, None)
 
     def tangent(self, Y):
@@ -117,8 +116,7 @@ class ArclengthLeg:
         rhs[:na, 1] = -E
         try:
             sol = solve_bordered(with_border(d.stiffness, b, row), rhs)
-        except NotConverged:
-            self.direct_solves += 1
+        except NotConverged:  # the shape block (nearly) singular: a pivoted LU of the whole
             sol = self._solve_directly(t, y, b, row, rhs)
         ta, corr = sol[:, 0].copy(), sol[:, 1].copy()
         norm = np.sqrt(ta[-1] ** 2 + float(self.w @ ta[:n_s] ** 2))
@@ -135,7 +133,6 @@ class ArclengthLeg:
         self.evaluations += 1
         self._cache = (key, (dY, cY))
         return dY, cY
-
 
     def _solve_directly(self, t, y, b, row, rhs) -> np.ndarray:
         """The bordered system by one LU of the whole matrix (dense for small systems, SuperLU above): where block
