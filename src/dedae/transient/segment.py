@@ -8,9 +8,6 @@ would evaluate every event function at each output), re-solved onto the equilibr
 
 from __future__ import annotations
 
-import contextlib
-import io
-import logging
 import warnings
 from dataclasses import dataclass
 
@@ -20,9 +17,8 @@ from dedae.model.material import InadmissibleState
 from dedae.static.continuation import fold_by_extrapolation
 from dedae.transient.dae import BalloonDAE
 from dedae.transient.events import DIRECTIONS, N_EVENTS, EventSettings, event_values
+from dedae.transient.ida_messages import route_messages_to_log
 from dedae.transient.step_growth import apply_step_growth
-
-_log = logging.getLogger(__name__)
 
 
 def hermite(a, b, t):
@@ -107,21 +103,6 @@ class Step:
         return self.status == 2
 
 
-@contextlib.contextmanager
-def sundials_messages():
-    """scikit-sundae's SUNDIALS error handler prints each message on stdout; a failed step's message also comes
-    back in the step's result, which the run reports (or recovers from: an arclength leg), so the print is kept
-    off the user's stdout (a ``dedae run`` summary, a script's output) and logged at debug level instead."""
-    captured = io.StringIO()
-    try:
-        with contextlib.redirect_stdout(captured):
-            yield
-    finally:
-        text = captured.getvalue().strip()
-        if text:
-            _log.debug("SUNDIALS: %s", text)
-
-
 def linear_solver_for(choice: str, dae: BalloonDAE) -> str:
     """The linear solver a segment uses: ``choice``, or for ``auto`` dense up to DENSE_MAX_STATES states."""
     if choice != "auto":
@@ -165,8 +146,8 @@ class Segment:
         self.breakpoints = sorted(b for b in breakpoints if 0 < b < t_end)
         self.linear_solver = linear_solver_for(linear_solver, dae)
         self.solver = make_ida(dae, events, rtol, atol, self.linear_solver)
-        with sundials_messages():
-            self.solver.init_step(t0, y0, yp0)
+        self.solver.init_step(t0, y0, yp0)
+        route_messages_to_log(self.solver)  # SUNDIALS' messages to the debug log, not the user's stdout
         self.step_growth = apply_step_growth(self.solver)
         self.t = t0
         self.last = (t0, y0, yp0)  # the last point returned: outputs between it and the next are interpolated
@@ -182,8 +163,7 @@ class Segment:
                 break
         if self.t < self.fold_bound < t_next:
             t_next = self.fold_bound
-        with sundials_messages():
-            r = self.solver.step(self.t_end, method="onestep", tstop=t_next)
+        r = self.solver.step(self.t_end, method="onestep", tstop=t_next)
         fired = np.asarray(r.i_events)[-1] if r.i_events is not None else np.zeros(N_EVENTS)
         t = float(r.t)
         return Step(t, np.array(r.y, dtype=float), np.array(r.yp, dtype=float), int(r.status), str(r.message),

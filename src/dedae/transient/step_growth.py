@@ -48,7 +48,7 @@ STEP_GROWTH = StepGrowth()
 #: the compiled solver object this module knows the layout of: scikit-sundae's version prefix, the class and
 #: its size in bytes (header 16, method table 8, nine pointers, the int NEQ padded to 8, four object fields)
 _KNOWN_LAYOUT = ("1.2.", "sksundae._cy_ida", "IDA", 144)
-_MEM_OFFSET = 24  # the IDA memory pointer: right after the object header and the method table
+MEM_OFFSET = 24  # the IDA memory pointer: right after the object header and the method table
 
 
 @lru_cache(maxsize=1)
@@ -83,7 +83,7 @@ def ida_memory(solver) -> int | None:
     if (inner is None or not sksundae.__version__.startswith(version) or cls.__module__ != module
             or cls.__name__ != name or cls.__basicsize__ != size):
         return None
-    return ctypes.c_void_p.from_address(id(inner) + _MEM_OFFSET).value or None
+    return ctypes.c_void_p.from_address(id(inner) + MEM_OFFSET).value or None
 
 
 def apply_step_growth(solver, growth: StepGrowth = STEP_GROWTH) -> bool:

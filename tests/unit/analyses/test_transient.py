@@ -407,26 +407,34 @@ def test_compiled_residual_is_the_composed_one():
 
 
 def test_sundials_messages_stay_off_stdout(capsys, caplog):
-    """scikit-sundae prints SUNDIALS' error messages on stdout; inside a segment's steps they go to the debug
-    log instead (a run recovers from or reports the failure itself; ``dedae run`` prints its summary there)."""
+    """scikit-sundae prints SUNDIALS' error messages on stdout; a segment's solver logs them at debug level
+    instead (a run recovers from or reports the failure itself; ``dedae run`` prints its summary there), per
+    solver, so that other threads' output (a study's in-process workers) is untouched."""
     import logging
+    import threading
 
     import sksundae as sun
 
-    from dedae.transient.segment import sundials_messages
+    from dedae.transient.ida_messages import route_messages_to_log
 
     def blow_up(t, y, yp, r):  # y' = y^2 from y = 1: no solution past t = 1, too many steps on the way
         r[0] = yp[0] - y[0] ** 2
 
-    def failing_step():
+    def failing_step(routed):
         solver = sun.ida.IDA(blow_up, max_num_steps=5)
         solver.init_step(0.0, np.array([1.0]), np.array([1.0]))
+        if routed:
+            assert route_messages_to_log(solver)
         return solver.step(10.0, method="normal")
 
-    assert failing_step().status < 0
+    assert failing_step(routed=False).status < 0
     assert "mxstep" in capsys.readouterr().out  # what scikit-sundae does on its own
-    with caplog.at_level(logging.DEBUG, logger="dedae"), sundials_messages():
-        result = failing_step()
+    with caplog.at_level(logging.DEBUG, logger="dedae"):
+        result = failing_step(routed=True)
+        worker = threading.Thread(target=failing_step, args=(True,))
+        worker.start()
+        print("the main thread's own line")
+        worker.join()
     assert result.status < 0 and "max_num_steps" in result.message  # the failure itself still comes back
-    assert capsys.readouterr().out == ""
-    assert any("SUNDIALS" in r.getMessage() and "mxstep" in r.getMessage() for r in caplog.records)
+    assert capsys.readouterr().out == "the main thread's own line\n"
+    assert sum("SUNDIALS" in r.getMessage() and "mxstep" in r.getMessage() for r in caplog.records) == 2
