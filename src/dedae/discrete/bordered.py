@@ -81,38 +81,44 @@ def solve_bordered(system: BorderedBand, rhs: np.ndarray) -> np.ndarray:
 
 
 @njit(cache=True)
-def _ldlt(ab, L, Dg) -> bool:
-    """L D L^T of the symmetric band ab (upper storage) without pivoting; False at a zero or non-finite pivot."""
+def band_ldlt(ab, L, D) -> int:
+    """L D L^T of the symmetric band ab (upper storage: entry (i, j), i <= j, at ab[hb + i - j, j]) without
+    pivoting: L[o - 1, j] = L_(j+o, j) (shape (hb, n)), D the pivots. Returns the number of negative pivots (the
+    matrix's negative eigenvalues, Sylvester's law of inertia), or -1 when a pivot is zero or not finite (no
+    factorisation without pivoting: the caller decides)."""
     hb = ab.shape[0] - 1
     n = ab.shape[1]
+    neg = 0
     for j in range(n):
         dj = ab[hb, j]
         for k in range(max(0, j - hb), j):
             lk = L[j - k - 1, k]
-            dj -= lk * lk * Dg[k]
+            dj -= lk * lk * D[k]
         if not (dj != 0.0 and np.isfinite(dj)):
-            return False
-        Dg[j] = dj
+            return -1
+        D[j] = dj
+        if dj < 0.0:
+            neg += 1
         for i in range(j + 1, min(n, j + hb + 1)):
             a = ab[hb + j - i, i]
             for k in range(max(0, i - hb), j):
-                a -= L[i - k - 1, k] * L[j - k - 1, k] * Dg[k]
+                a -= L[i - k - 1, k] * L[j - k - 1, k] * D[k]
             L[i - j - 1, j] = a / dj
-    return True
+    return neg
 
 
 @njit(cache=True)
-def _ldlt_solve(L, Dg, b, x) -> None:
-    """x = (L D L^T)^-1 b, b and x of shape (n,)."""
+def band_ldlt_solve(L, D, b, x) -> None:
+    """x = (L D L^T)^-1 b from :func:`band_ldlt`'s factors, b and x of shape (n,)."""
     hb = L.shape[0]
-    n = Dg.size
+    n = D.size
     for i in range(n):
         v = b[i]
         for k in range(max(0, i - hb), i):
             v -= L[i - k - 1, k] * x[k]
         x[i] = v
     for i in range(n):
-        x[i] /= Dg[i]
+        x[i] /= D[i]
     for i in range(n - 1, -1, -1):
         v = x[i]
         for k in range(i + 1, min(n, i + hb + 1)):
@@ -121,7 +127,7 @@ def _ldlt_solve(L, Dg, b, x) -> None:
 
 
 @njit(cache=True)
-def _band_matvec(ab, x, y, absolute) -> None:
+def band_matvec(ab, x, y, absolute=False) -> None:
     """y = S x (or |S| |x| with ``absolute``) for the symmetric band ab (upper storage)."""
     hb = ab.shape[0] - 1
     n = x.size
@@ -149,7 +155,7 @@ def _solve_kernel(ab, B, C, D, rhs, out, refinements, tol) -> int:
     k = rhs.shape[1]
     L = np.zeros((max(hb, 1), n))
     Dg = np.empty(n)
-    if not _ldlt(ab, L, Dg):
+    if band_ldlt(ab, L, Dg) < 0:
         return 1
     XB = np.empty((n, m))  # S^-1 B
     col = np.empty(n)
@@ -157,7 +163,7 @@ def _solve_kernel(ab, B, C, D, rhs, out, refinements, tol) -> int:
     for c in range(m):
         for i in range(n):
             col[i] = B[i, c]
-        _ldlt_solve(L, Dg, col, tmp)
+        band_ldlt_solve(L, Dg, col, tmp)
         for i in range(n):
             XB[i, c] = tmp[i]
     schur = D - C @ XB
@@ -186,8 +192,8 @@ def _solve_kernel(ab, B, C, D, rhs, out, refinements, tol) -> int:
         converged = False
         for sweep in range(refinements + 1):
             # the residual of the current (x, y) (zero at the start: the first sweep solves for the rhs itself)
-            _band_matvec(ab, x, sx, False)
-            _band_matvec(ab, x, ax, True)
+            band_matvec(ab, x, sx, False)
+            band_matvec(ab, x, ax, True)
             rt = f - sx - B @ y
             rb = g - C @ x - D @ y
             if sweep > 0:
@@ -206,7 +212,7 @@ def _solve_kernel(ab, B, C, D, rhs, out, refinements, tol) -> int:
                 if sweep == refinements:
                     break
             # correction: S dx + B dy = rt, C dx + D dy = rb
-            _ldlt_solve(L, Dg, rt, tmp)
+            band_ldlt_solve(L, Dg, rt, tmp)
             dy = schur_inv @ (rb - C @ tmp)
             dx = tmp - XB @ dy
             x += dx

@@ -370,7 +370,7 @@ class Membrane:
     def scaled_csc(self, local: np.ndarray, shift: float) -> sp.csc_matrix:
         """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).
 
-        Kept for callers outside the indicator (which now factors the banded form, static.stability.band_ldlt);
+        Kept for callers outside the indicator (which now factors the banded form, discrete.bordered.band_ldlt);
         the CSC pattern is built on the first call. One cached matrix filled in place: valid until the next call."""
         if self._csc_buffer is None:
             pat, csc_map, position = csc_scatter(self.h_rows, self.h_cols, (self.n, self.n))

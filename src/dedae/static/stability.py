@@ -15,6 +15,7 @@ from scipy.linalg.lapack import dgbsv as _dgbsv
 
 from numba import njit
 
+from dedae.discrete.bordered import band_ldlt, band_ldlt_solve, band_matvec
 from dedae.discrete.membrane import Membrane
 from dedae.static.problem import EquilibriumProblem, Terms
 
@@ -119,63 +120,6 @@ def _inverse_iteration(mem: Membrane, K_local, u, gamma, shift, v0, guess, max_i
 
 
 @njit(cache=True)
-def band_ldlt(ab, L, D) -> int:
-    """L D L^T of the symmetric banded matrix ab (upper storage, half bandwidth 3: entry (i, j), i <= j, at
-    ab[3 + i - j, j]) without pivoting: L[o - 1, j] = L_(j+o, j), D the pivots. Returns the number of negative
-    pivots (the matrix's negative eigenvalues, Sylvester's law of inertia), or -1 when a pivot is zero or not
-    finite (no factorisation without pivoting: the caller decides)."""
-    n = ab.shape[1]
-    neg = 0
-    for j in range(n):
-        dj = ab[3, j]
-        for k in range(max(0, j - 3), j):
-            lk = L[j - k - 1, k]
-            dj -= lk * lk * D[k]
-        if not (dj != 0.0 and np.isfinite(dj)):
-            return -1
-        D[j] = dj
-        if dj < 0.0:
-            neg += 1
-        for i in range(j + 1, min(n, j + 4)):
-            a = ab[3 + j - i, i]
-            for k in range(max(0, i - 3), j):
-                a -= L[i - k - 1, k] * L[j - k - 1, k] * D[k]
-            L[i - j - 1, j] = a / dj
-    return neg
-
-
-@njit(cache=True)
-def band_ldlt_solve(L, D, b, x) -> None:
-    """x = (L D L^T)^-1 b from :func:`band_ldlt`'s factors."""
-    n = D.size
-    for i in range(n):
-        v = b[i]
-        for k in range(max(0, i - 3), i):
-            v -= L[i - k - 1, k] * x[k]
-        x[i] = v
-    for i in range(n):
-        x[i] /= D[i]
-    for i in range(n - 1, -1, -1):
-        v = x[i]
-        for k in range(i + 1, min(n, i + 4)):
-            v -= L[k - i - 1, i] * x[k]
-        x[i] = v
-
-
-@njit(cache=True)
-def _band_matvec(ab, x, y) -> None:
-    """y = A x for the symmetric banded ab (upper storage, half bandwidth 3)."""
-    n = x.size
-    for i in range(n):
-        y[i] = ab[3, i] * x[i]
-    for o in range(1, 4):
-        for j in range(o, n):
-            a = ab[3 - o, j]  # entry (j - o, j)
-            y[j - o] += a * x[j]
-            y[j] += a * x[j - o]
-
-
-@njit(cache=True)
 def _dot(a, b) -> float:
     acc = 0.0
     for i in range(a.size):
@@ -230,7 +174,7 @@ def _inverse_iteration_kernel(ab, d, shift, ut, gamma, x, guess, max_iter):
         _normalise(y)
         for i in range(n):  # a loop: a slice assignment costs seconds of compilation
             x[i] = y[i]
-        _band_matvec(ab, x, Ax)
+        band_matvec(ab, x, Ax, False)
         if gamma > 0.0:
             f = gamma * _dot(ut, x)
             for i in range(n):
