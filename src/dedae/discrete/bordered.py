@@ -127,28 +127,95 @@ def band_ldlt_solve(L, D, b, x) -> None:
 
 
 @njit(cache=True)
-def band_matvec(ab, x, y, absolute=False) -> None:
-    """y = S x (or |S| |x| with ``absolute``) for the symmetric band ab (upper storage)."""
+def band_matvec(ab, x, y) -> None:
+    """y = S x for the symmetric band ab (upper storage)."""
     hb = ab.shape[0] - 1
     n = x.size
     for i in range(n):
-        a = ab[hb, i]
-        y[i] = abs(a) * abs(x[i]) if absolute else a * x[i]
+        y[i] = ab[hb, i] * x[i]
     for o in range(1, hb + 1):
         for j in range(o, n):
             a = ab[hb - o, j]  # entry (j - o, j)
-            if absolute:
-                y[j - o] += abs(a) * abs(x[j])
-                y[j] += abs(a) * abs(x[j - o])
-            else:
-                y[j - o] += a * x[j]
-                y[j] += a * x[j - o]
+            y[j - o] += a * x[j]
+            y[j] += a * x[j - o]
+
+
+@njit(cache=True)
+def band_abs_matvec(ab, x, y) -> None:
+    """y = |S| |x| for the symmetric band ab (upper storage): the scale of each row's roundoff."""
+    hb = ab.shape[0] - 1
+    n = x.size
+    for i in range(n):
+        y[i] = abs(ab[hb, i]) * abs(x[i])
+    for o in range(1, hb + 1):
+        for j in range(o, n):
+            a = abs(ab[hb - o, j])
+            y[j - o] += a * abs(x[j])
+            y[j] += a * abs(x[j - o])
+
+
+@njit(cache=True)
+def _small_lu(A, piv) -> bool:
+    """LU of the small dense A in place, partial pivoting (piv the row swaps); False when singular."""
+    m = A.shape[0]
+    for c in range(m):
+        p = c
+        for r in range(c + 1, m):
+            if abs(A[r, c]) > abs(A[p, c]):
+                p = r
+        if not (A[p, c] != 0.0 and np.isfinite(A[p, c])):
+            return False
+        piv[c] = p
+        if p != c:
+            for j in range(m):
+                A[c, j], A[p, j] = A[p, j], A[c, j]
+        for r in range(c + 1, m):
+            A[r, c] /= A[c, c]
+            for j in range(c + 1, m):
+                A[r, j] -= A[r, c] * A[c, j]
+    return True
+
+
+@njit(cache=True)
+def _small_solve(LU, piv, b) -> None:
+    """b = A^-1 b in place from :func:`_small_lu`'s factors."""
+    m = LU.shape[0]
+    for c in range(m):
+        p = piv[c]
+        if p != c:
+            b[c], b[p] = b[p], b[c]
+    for r in range(m):
+        for j in range(r):
+            b[r] -= LU[r, j] * b[j]
+    for r in range(m - 1, -1, -1):
+        for j in range(r + 1, m):
+            b[r] -= LU[r, j] * b[j]
+        b[r] /= LU[r, r]
+
+
+@njit(cache=True)
+def _eliminate(L, Dg, B, C, XB, LU, piv, f, g, x, y, tmp) -> None:
+    """(x, y) solving [[S, B], [C, D]] (x, y) = (f, g) from S's factors (L, Dg), XB = S^-1 B and the LU of the
+    Schur complement D - C XB."""
+    n, m = XB.shape
+    band_ldlt_solve(L, Dg, f, tmp)
+    for i in range(m):
+        acc = g[i]
+        for j in range(n):
+            acc -= C[i, j] * tmp[j]
+        y[i] = acc
+    _small_solve(LU, piv, y)
+    for j in range(n):
+        acc = tmp[j]
+        for i in range(m):
+            acc -= XB[j, i] * y[i]
+        x[j] = acc
 
 
 @njit(cache=True)
 def _solve_kernel(ab, B, C, D, rhs, out, refinements, tol) -> int:
     """Block elimination with refinement into ``out``: 0 converged, 1 zero pivot, 2 singular Schur complement,
-    3 not converged."""
+    3 not converged. Plain loops (no numba linear algebra: it compiles for seconds)."""
     n = ab.shape[1]
     hb = ab.shape[0] - 1
     m = D.shape[0]
@@ -166,20 +233,24 @@ def _solve_kernel(ab, B, C, D, rhs, out, refinements, tol) -> int:
         band_ldlt_solve(L, Dg, col, tmp)
         for i in range(n):
             XB[i, c] = tmp[i]
-    schur = D - C @ XB
-    if m > 0:
-        if not np.all(np.isfinite(schur)):
-            return 2
-        try:
-            schur_inv = np.ascontiguousarray(np.linalg.inv(schur))
-        except Exception:  # numba raises on an exactly singular matrix
-            return 2
-    else:
-        schur_inv = np.zeros((0, 0))
+    LU = np.empty((m, m))  # the Schur complement D - C XB
+    for i in range(m):
+        for j in range(m):
+            acc = D[i, j]
+            for l in range(n):
+                acc -= C[i, l] * XB[l, j]
+            LU[i, j] = acc
+    piv = np.zeros(m, dtype=np.int64)
+    if not _small_lu(LU, piv):
+        return 2
     x = np.zeros(n)
     y = np.zeros(m)
+    dx = np.empty(n)
+    dy = np.empty(m)
     f = np.empty(n)
     g = np.empty(m)
+    rt = np.empty(n)
+    rb = np.empty(m)
     sx = np.empty(n)
     ax = np.empty(n)
     for r in range(k):
@@ -192,31 +263,38 @@ def _solve_kernel(ab, B, C, D, rhs, out, refinements, tol) -> int:
         converged = False
         for sweep in range(refinements + 1):
             # the residual of the current (x, y) (zero at the start: the first sweep solves for the rhs itself)
-            band_matvec(ab, x, sx, False)
-            band_matvec(ab, x, ax, True)
-            rt = f - sx - B @ y
-            rb = g - C @ x - D @ y
+            # and, past the first, its componentwise backward error |r| / (|A| |x| + |rhs|)
+            band_matvec(ab, x, sx)
+            band_abs_matvec(ab, x, ax)
+            worst = 0.0
+            for i in range(n):
+                acc, scale = f[i] - sx[i], ax[i] + abs(f[i])
+                for j in range(m):
+                    acc -= B[i, j] * y[j]
+                    scale += abs(B[i, j]) * abs(y[j])
+                rt[i] = acc
+                worst = max(worst, abs(acc) / (scale + 1e-300))
+            for i in range(m):
+                acc, scale = g[i], abs(g[i])
+                for j in range(n):
+                    acc -= C[i, j] * x[j]
+                    scale += abs(C[i, j]) * abs(x[j])
+                for j in range(m):
+                    acc -= D[i, j] * y[j]
+                    scale += abs(D[i, j]) * abs(y[j])
+                rb[i] = acc
+                worst = max(worst, abs(acc) / (scale + 1e-300))
             if sweep > 0:
-                st = ax + np.abs(B) @ np.abs(y) + np.abs(f)
-                sb = np.abs(C) @ np.abs(x) + np.abs(D) @ np.abs(y) + np.abs(g)
-                worst = 0.0
-                for i in range(n):
-                    if abs(rt[i]) > worst * (st[i] + 1e-300):
-                        worst = abs(rt[i]) / (st[i] + 1e-300)
-                for i in range(m):
-                    if abs(rb[i]) > worst * (sb[i] + 1e-300):
-                        worst = abs(rb[i]) / (sb[i] + 1e-300)
                 if worst <= tol:
                     converged = True
                     break
                 if sweep == refinements:
                     break
-            # correction: S dx + B dy = rt, C dx + D dy = rb
-            band_ldlt_solve(L, Dg, rt, tmp)
-            dy = schur_inv @ (rb - C @ tmp)
-            dx = tmp - XB @ dy
-            x += dx
-            y += dy
+            _eliminate(L, Dg, B, C, XB, LU, piv, rt, rb, dx, dy, tmp)  # S dx + B dy = rt, C dx + D dy = rb
+            for i in range(n):
+                x[i] += dx[i]
+            for i in range(m):
+                y[i] += dy[i]
         if not converged:
             return 3
         for i in range(n):

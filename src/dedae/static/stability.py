@@ -174,7 +174,7 @@ def _inverse_iteration_kernel(ab, d, shift, ut, gamma, x, guess, max_iter):
         _normalise(y)
         for i in range(n):  # a loop: a slice assignment costs seconds of compilation
             x[i] = y[i]
-        band_matvec(ab, x, Ax, False)
+        band_matvec(ab, x, Ax)
         if gamma > 0.0:
             f = gamma * _dot(ut, x)
             for i in range(n):

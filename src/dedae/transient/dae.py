@@ -135,7 +135,8 @@ def _residual_kernel(q, z1, z2, yp, phi, p, dX, X_sum, weight, dofs, k, jlim, sh
     the dashpot rows zeta' - (s_i - s_j / 2) / (3 eta) per branch and cell, the gas law p - p_gas(V)."""
     V = force_kernel(q, z1, z2, phi, p, dX, X_sum, weight, dofs, k, jlim, shares, jlims, nodes, cells, point,
                      branch, dl1, dl2, grad, vgrad, no_blocks, force)
-    res[:n_shape] = force
+    for i in range(n_shape):  # a loop: a slice assignment costs seconds of compilation
+        res[i] = force[i]
     nb, nc = z1.shape
     for b in range(nb):
         three_eta = 3.0 * viscosity[b]  # as model.material.dashpot_rates rounds it: yp = rates gives exact zeros
