@@ -36,13 +36,19 @@ def hermite(a, b, t):
 #: Near a fold the indicator falls as the square root of the time left (a saddle-node: its square is linear in t),
 #: so a step bounded this way ends before the fold and the fold event's threshold is met at a step's end: an IDA
 #: step, like a step of the arclength leg (transient/fold.py), could otherwise carry the state across a fold pair
-#: narrower than the step, the indicator dipping through zero and back inside it. A safeguard: on the measured
-#: case (ramp K = 0.1, Vc = 275, V 5.209 -> 5.225) the leg's own bound was what found the fold; this one costs
-#: 29 more steps on the fig. 12 K = 0.5 ramp (1,380 against 1,351).
-FOLD_APPROACH = 0.5
-#: ... once the indicator is below this multiple of the fold event's threshold (far from a fold IDA's own
-#: error control is the bound, and a slow fall of the indicator, as towards slack, is not held back)
-FOLD_NEAR = 4.0
+#: narrower than the step, the indicator dipping through zero and back inside it. The bound also sets the fold
+#: time's accuracy: the state's derivatives grow like (t_f - t)^(1/2 - k) on the approach, where IDA's local error
+#: estimate, from past steps, lags behind, and the fold time is most sensitive to the error made there. On fig. 7b
+#: (a slow relaxation into its fold) a step of half the time left, from a fall to 4 thresholds, put the fold at
+#: t = 4.410959 at rtol 1e-5 (80 cells; 4.411117 converged) and Richardson 40/80 at 4.410647 (references 4.41082);
+#: a quarter of the time left, from the segment's start, 4.411104 and 4.410837, with about as many steps (fig. 7b
+#: 430 against 425, the fig. 12 ramps K = 0.5 and 1 1,147 and 1,061 against 1,421 and 1,087, S1 348 against 346;
+#: a tenth cost 20-30% more steps for no better fold time).
+FOLD_APPROACH = 0.25
+#: ... once the indicator is below this multiple of the fold event's threshold: 20 thresholds are the indicator's
+#: value at the segment's start (the threshold is FOLD_FRACTION of it), so the bound holds wherever the indicator
+#: has fallen; far from a fold the predicted time left is long and IDA's own error control is the bound
+FOLD_NEAR = 20.0
 
 
 def time_to_fold(t_a: float, lam_a: float, t_b: float, lam_b: float) -> float:
