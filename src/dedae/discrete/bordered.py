@@ -4,11 +4,13 @@ columns.
     [ S  B ] [x]   [f]
     [ C  D ] [y] = [g]          S: n x n symmetric, half bandwidth hb;  B: n x m;  C: m x n;  D: m x m,  m small
 
-The arclength leg's systems have this form (docs/numerics.md): S is the pressure-controlled Hessian of the discrete
-energy (the residual is its exact gradient, so S is symmetric; a cell couples unknowns at most three apart), the
-borders are the gas law's pressure and the leg's dashpot push and tangent row. Block elimination costs one banded
-L D L^T (O(n hb^2)) and an m x m Schur complement, in one compiled kernel, where a dense LU of the whole matrix
-costs O(n^3) and SuperLU's set-up dominates at these sizes.
+The arclength leg's systems (docs/numerics.md) and the equilibrium solvers' bordered Newton, continuation and
+predictor systems have this form: S is the pressure-controlled Hessian of the discrete energy (the residual is its
+exact gradient, so S is symmetric; a cell couples unknowns at most three apart), the borders are the pressure and
+a constraint row (the gas law, an arclength or volume condition), and on the leg the dashpot push and tangent row.
+Block elimination costs one banded L D L^T (O(n hb^2)) and an m x m Schur complement, in one compiled kernel, where
+a dense LU of the whole matrix costs O(n^3) and SuperLU's set-up dominates at these sizes. The same L D L^T gives
+the inertia (Sylvester) that the stability indicator and the Morse index read (static/stability.py).
 
 Block elimination without pivoting is not backward stable where S is nearly singular (it is, exactly, at every
 fold of the pressure-controlled curve, which a run at fixed air mass passes without a fold of its own). So each

@@ -232,7 +232,7 @@ class BalloonDAE:
 
     @property
     def small(self) -> bool:
-        """Whether dense linear algebra is the cheaper (DENSE_MAX_STATES): IDA under ``auto``, the leg's systems."""
+        """Whether dense linear algebra is the cheaper (DENSE_MAX_STATES): IDA under ``auto``, the leg's fallback."""
         return self.layout.size <= DENSE_MAX_STATES
 
     # ------------------------------------------------------------------ state helpers
