@@ -1,8 +1,7 @@
 """One BLAS thread while a run computes: its dense solves are small (at most a few hundred unknowns).
 
-The arclength leg's fallback to a dense LU (up to DENSE_MAX_STATES states, transient/fold.py; its systems are
-otherwise solved by the compiled bordered band kernel), the banded Cholesky of the descent and the banded
-eigenvalue problems go through LAPACK, whose OpenBLAS threads gain
+The banded Cholesky of the descent, the banded eigenvalue problems and the sparse LU where the bordered band
+kernel does not reach roundoff (discrete/bordered.py) go through LAPACK and BLAS, whose OpenBLAS threads gain
 nothing at these sizes and lose much when another process shares the cores: a 331 x 331 solve with two
 right-hand sides takes about 1.05 ms quiet with either thread count, and with one busy process beside it 2.6 ms
 on OpenBLAS's threads against 1.1 ms on one (2 cores; ``dedae bench``, BLAS threads; docs/numerics.md, Speed). Parallel work in dedae is

@@ -431,8 +431,8 @@ def _spin(seconds: float) -> None:
 
 
 def blas_threads(n: int = 331, repeats: int = 1000, log=print) -> dict:
-    """ms per dense solve of the arclength leg's size (n unknowns, two right-hand sides) on OpenBLAS's own thread
-    count and on one thread (analyses/blas.py), quiet and with one busy process beside this one."""
+    """ms per dense solve of n unknowns (two right-hand sides: a run's LAPACK calls are this small) on OpenBLAS's
+    own thread count and on one thread (analyses/blas.py), quiet and with one busy process beside this one."""
     import multiprocessing
 
     from threadpoolctl import threadpool_limits
@@ -598,7 +598,7 @@ def main(outdir: str = "outputs/bench", quick: bool = False, scenes=("S1", "S2",
 
 def _blas_lines(blas: dict) -> list[str]:
     L = ["", "## BLAS threads (a run computes on one: analyses/blas.py)", "",
-         "ms per dense solve at the arclength leg's size (331 unknowns, two right-hand sides):", "",
+         "ms per dense solve of 331 unknowns, two right-hand sides (a run's LAPACK calls are this small or smaller):", "",
          "| load | OpenBLAS's threads | one thread |", "|---|---|---|"]
     return L + [f"| {k} | {v['default_ms']:.2f} | {v['one_thread_ms']:.2f} |" for k, v in blas.items()]
 

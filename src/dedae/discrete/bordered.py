@@ -15,15 +15,18 @@ the inertia (Sylvester) that the stability indicator and the Morse index read (s
 Block elimination without pivoting is not backward stable where S is nearly singular (it is, exactly, at every
 fold of the pressure-controlled curve, which a run at fixed air mass passes without a fold of its own). So each
 solve is refined against the whole bordered matrix (iterative refinement on the same factors) until its
-componentwise backward error is at roundoff, and :class:`NotConverged` is raised where it does not get there (or a
-pivot vanishes): the caller then solves the whole matrix by a pivoted LU.
+componentwise backward error is at roundoff; where it does not get there (or a pivot vanishes) the whole matrix is
+solved by a pivoted sparse LU instead (:func:`solve_bordered`; :func:`eliminate` alone raises :class:`NotConverged`).
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from numba import njit
 
 #: refinement sweeps at most; one or two reach roundoff away from a singular S
@@ -54,21 +57,35 @@ class BorderedBand:
     def half_band(self) -> int:
         return self.band.shape[0] - 1
 
+    def tocsc(self) -> sp.csc_matrix:
+        """The whole matrix as a CSC matrix (for the pivoted LU where block elimination fails)."""
+        n, hb = self.n, self.half_band
+        offsets = list(range(-hb, hb + 1))
+        diagonals = [self.band[hb - abs(o), abs(o):] for o in offsets]
+        S = sp.diags(diagonals, offsets, shape=(n, n))
+        return sp.bmat([[S, sp.csc_matrix(self.B)], [sp.csc_matrix(self.C), sp.csc_matrix(self.D)]], format="csc")
+
     def toarray(self) -> np.ndarray:
         """The whole matrix, dense (tests, small checks)."""
-        n, hb = self.n, self.half_band
-        S = np.zeros((n, n))
-        for o in range(hb + 1):
-            idx = np.arange(o, n)
-            S[idx - o, idx] = self.band[hb - o, o:]
-            S[idx, idx - o] = self.band[hb - o, o:]
-        return np.block([[S, self.B], [self.C, self.D]])
+        return self.tocsc().toarray()
 
 
 def solve_bordered(system: BorderedBand, rhs: np.ndarray) -> np.ndarray:
-    """The solution of the bordered system for ``rhs`` of shape (n + m, k), by block elimination on the banded
-    L D L^T of S with iterative refinement (module docstring). Raises :class:`NotConverged` where a pivot vanishes
-    or the residual does not reach roundoff."""
+    """The solution of the bordered system for ``rhs`` of shape (n + m,) or (n + m, k): block elimination
+    (:func:`eliminate`), and a pivoted sparse LU of the whole matrix where that does not reach roundoff (S singular
+    or nearly so). NaNs where the whole matrix is singular, as scipy's spsolve gives them."""
+    rhs = np.asarray(rhs, dtype=float)
+    try:
+        return eliminate(system, rhs.reshape(len(rhs), -1)).reshape(rhs.shape)
+    except NotConverged:
+        with warnings.catch_warnings():  # a singular matrix: NaNs, which the callers test for
+            warnings.simplefilter("ignore", spla.MatrixRankWarning)
+            return np.asarray(spla.spsolve(system.tocsc(), rhs)).reshape(rhs.shape)
+
+
+def eliminate(system: BorderedBand, rhs: np.ndarray) -> np.ndarray:
+    """Block elimination on the banded L D L^T of S with iterative refinement (module docstring), ``rhs`` of shape
+    (n + m, k). Raises :class:`NotConverged` where a pivot vanishes or the residual does not reach roundoff."""
     rhs = np.ascontiguousarray(rhs, dtype=float)
     out = np.empty_like(rhs)
     status = _solve_kernel(system.band, np.ascontiguousarray(system.B), np.ascontiguousarray(system.C),

@@ -9,15 +9,13 @@ dxi/dX terms that the printed eq. (2.16) omits. No 1/X and no 1/sin(theta) appea
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from numba import njit
 
-from dedae.discrete.bordered import BorderedBand, NotConverged, solve_bordered
+from dedae.discrete.bordered import BorderedBand
 from dedae.discrete.grid import Grid
 from dedae.discrete.sparse import csc_scatter
 from dedae.model.material import Material, PointResponse, response_kernel, response
@@ -247,12 +245,6 @@ class Membrane:
         self.mass = grid.node_mass
         self.inv_sqrt_mass = 1.0 / np.sqrt(self.mass)  # M^-1/2: the indicator's scaling
         self._csc_buffer = None  # scaled_csc's pattern, built on first use
-        # CSC pattern of the bordered (n+1) x (n+1) Newton matrix [[K, c], [r^T, d]] with its scatter map
-        n = self.n
-        b_rows = np.concatenate([self.h_rows, np.arange(n), np.full(n, n), [n]])
-        b_cols = np.concatenate([self.h_cols, np.full(n, n), np.arange(n), [n]])
-        bpat, self._bord_map, _ = csc_scatter(b_rows, b_cols, (n + 1, n + 1))
-        self._bord_indices, self._bord_indptr, self._bord_nnz = bpat.indices, bpat.indptr, bpat.nnz
 
     # ---------------------------------------------------------------- kinematics and volume
     def kinematics(self, q: np.ndarray) -> Kinematics:
@@ -346,30 +338,11 @@ class Membrane:
             return sp.csc_matrix((vals, (r, np.concatenate([self.h_cols, np.arange(self.n)]))), shape=(self.n, self.n))
         return sp.csc_matrix((vals, (self.h_rows, self.h_cols)), shape=(self.n, self.n))
 
-    def bordered_csc(self, local: np.ndarray, column: np.ndarray, row: np.ndarray, corner: float) -> sp.csc_matrix:
-        """[[H, column], [row^T, corner]] as CSC from the local Hessian blocks (a fixed pattern and scatter map:
-        no COO conversion per Newton step)."""
-        vals = np.concatenate([self.hessian_values(local), column, row, [corner]])
-        data = np.bincount(self._bord_map, weights=vals, minlength=self._bord_nnz)
-        return sp.csc_matrix((data, self._bord_indices, self._bord_indptr), shape=(self.n + 1, self.n + 1))
-
     def bordered_band(self, local: np.ndarray, column: np.ndarray, row: np.ndarray, corner: float) -> BorderedBand:
-        """[[H, column], [row^T, corner]] with H (symmetric, from the local Hessian blocks) in band storage: for
-        :func:`dedae.discrete.bordered.solve_bordered` (block elimination; :meth:`bordered_csc` where it fails)."""
+        """[[H, column], [row^T, corner]] with H (symmetric, from the local Hessian blocks) in band storage, for
+        :func:`dedae.discrete.bordered.solve_bordered`."""
         return BorderedBand(self.banded_upper(local), np.reshape(column, (-1, 1)), np.reshape(row, (1, -1)),
                             np.array([[float(corner)]]))
-
-    def solve_bordered(self, local: np.ndarray, column: np.ndarray, row: np.ndarray, corner: float,
-                       rhs: np.ndarray) -> np.ndarray:
-        """The solution of [[H, column], [row^T, corner]] x = rhs: block elimination on the banded H with
-        refinement, and a pivoted sparse LU of the whole matrix where that does not reach roundoff (H singular
-        or nearly so). NaNs where the whole matrix is singular (as scipy's spsolve gives)."""
-        try:
-            return solve_bordered(self.bordered_band(local, column, row, corner), np.reshape(rhs, (-1, 1)))[:, 0]
-        except NotConverged:
-            with warnings.catch_warnings():  # a singular matrix: NaNs, which the callers test for
-                warnings.simplefilter("ignore", spla.MatrixRankWarning)
-                return spla.spsolve(self.bordered_csc(local, column, row, corner), rhs)
 
     def scaled_csc(self, local: np.ndarray, shift: float) -> sp.csc_matrix:
         """M^-1/2 H M^-1/2 - shift I as a CSC matrix (M the lumped reference area: the indicator's metric).

@@ -14,6 +14,7 @@ import numpy as np
 import scipy.sparse.linalg as spla
 from scipy.optimize import brentq
 
+from dedae.discrete.bordered import solve_bordered
 from dedae.discrete.membrane import Membrane
 from dedae.model.loading import Pressure
 from dedae.model.material import InadmissibleState
@@ -315,7 +316,7 @@ def phi_at_volume(problem: EquilibriumProblem, q0, phi0: float, V_target: float,
         if prob.balanced(T.gradient, T.cells, tol) and abs(c) < 1e-12 * max(1.0, V_target):
             return q, phi
         rhs = np.concatenate([-T.gradient - T.gas_stiffness * c * T.volume_gradient, [c]])
-        d = mem.solve_bordered(T.stiffness, mem.electric_gradient(q, phi), T.volume_gradient, 0.0, rhs)
+        d = solve_bordered(mem.bordered_band(T.stiffness, mem.electric_gradient(q, phi), T.volume_gradient, 0.0), rhs)
         if not np.all(np.isfinite(d)):
             raise NoConvergence("singular volume-controlled voltage Newton")
         t = 1.0

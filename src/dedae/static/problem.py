@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dedae.discrete.bordered import BorderedBand, solve_bordered
 from dedae.discrete.membrane import CellTerms, Membrane
 from dedae.model.material import InadmissibleState
 
@@ -85,22 +86,20 @@ class EquilibriumProblem:
         stresses (the Gent-stiffened branch carries sigma ~ 500), so an absolute test cannot be met there."""
         return self.scaled_residual(g) < tol * max(1.0, float(np.max(np.abs(cells.resp.S))))
 
-    def bordered(self, terms: Terms, last_row=None, corner: float = 1.0, gas_stiffness: float | None = None):
-        """[[K, -u], [gamma u^T, 1]]: the Newton matrix with the pressure as an extra unknown
-        (nonsingular exactly when K + gamma u u^T is). ``last_row``/``corner`` replace the gas row, as a
-        constraint (arclength, volume or pole control) does; ``gas_stiffness`` overrides gamma."""
+    def bordered(self, terms: Terms, last_row=None, corner: float = 1.0,
+                 gas_stiffness: float | None = None) -> BorderedBand:
+        """[[K, -u], [gamma u^T, 1]]: the Newton matrix with the pressure as an extra unknown (nonsingular exactly
+        when K + gamma u u^T is), K banded. ``last_row``/``corner`` replace the gas row, as a constraint (arclength,
+        volume or pole control) does; ``gas_stiffness`` overrides gamma."""
         gamma = terms.gas_stiffness if gas_stiffness is None else gas_stiffness
         border = gamma * terms.volume_gradient if last_row is None else last_row
-        return self.membrane.bordered_csc(terms.stiffness, -terms.volume_gradient, border, corner)
+        return self.membrane.bordered_band(terms.stiffness, -terms.volume_gradient, border, corner)
 
     def solve_bordered(self, terms: Terms, rhs, last_row=None, corner: float = 1.0,
                        gas_stiffness: float | None = None) -> np.ndarray:
-        """The solution of :meth:`bordered`'s matrix for ``rhs`` (Membrane.solve_bordered: block elimination on
-        the banded K, a sparse LU of the whole where that fails)."""
-        gamma = terms.gas_stiffness if gas_stiffness is None else gas_stiffness
-        border = gamma * terms.volume_gradient if last_row is None else last_row
-        return self.membrane.solve_bordered(terms.stiffness, -terms.volume_gradient, border, corner,
-                                            np.asarray(rhs, dtype=float))
+        """The solution of :meth:`bordered`'s matrix for ``rhs`` (dedae.discrete.bordered.solve_bordered: block
+        elimination on the banded K, a sparse LU of the whole where that fails; NaNs where it is singular)."""
+        return solve_bordered(self.bordered(terms, last_row, corner, gas_stiffness), rhs)
 
     def at(self, phi: float | None = None, gas=None) -> "EquilibriumProblem":
         """The same membrane and dashpot state at another voltage and/or gas."""

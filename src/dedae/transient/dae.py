@@ -30,12 +30,12 @@ from dedae.model.material import dashpot_rates
 #: the length against which IDA measures the error of a node coordinate: the clamp radius (the length unit)
 POSITION_SCALE = 1.0
 
-#: Systems up to this many states (80 cells of one branch under fixed air) are solved dense: IDA's linear solver
-#: under ``numerics.linear_solver: auto`` and the arclength leg's bordered systems; larger ones sparse.
-#: SuperLU_MT's set-up costs about 9 ms per Jacobian whatever the size, dense LU grows as n^3: S1 at rtol 1e-6
-#: took 0.45 s dense against 1.10 s sparse at 40 cells (161 states), 0.74 against 1.15 at 80, 0.70-0.97
-#: against 1.05-1.09 at 100 (one load to the next), 1.35 against 1.09 s at 140 and 1.73 against 1.13 s at 160
-#: (fastest of 3, load average 2-3, cpu time alike; docs/numerics.md, Speed)
+#: Systems up to this many states (80 cells of one branch under fixed air) are solved dense by IDA under
+#: ``numerics.linear_solver: auto``, larger ones sparse. Which is faster at small N depends on the load (S1 at
+#: rtol 1e-6, fastest of 3, timed by hand): quiet, sparse 0.19 s against dense 0.26 s at 50 cells and 0.27
+#: against 0.41 s at 80; beside one busy process on the 2 cores dense 0.22 against 0.36 s at 50 and 0.33
+#: against 0.39 s at 80, sparse ahead from 100 either way (0.31 against 0.42 s): dense up to here is the choice
+#: that is not the slower under load (README, Speed)
 DENSE_MAX_STATES = 330
 
 
@@ -178,21 +178,20 @@ class DashpotPush:
     Jacobian's algebraic rows and columns at cj = 0), ``push`` E_zeta r + E_t (how the dashpots' rates and the
     voltage's ramp move the balance), ``rates`` r (zeta1 then zeta2, the differential states' order)."""
 
-    stiffness: sp.csc_matrix | np.ndarray | BorderedBand  # the form asked for (dashpot_push)
+    stiffness: sp.csc_matrix | BorderedBand  # the form asked for (dashpot_push)
     push: np.ndarray
     rates: np.ndarray
 
 
 @dataclass(frozen=True)
 class _PushMaps:
-    """E_a's entries (``k_aa`` among the Jacobian's CSC values; ``flat_aa`` in a dense (n_a, n_a) array;
-    ``csc_order``, ``csc_indices``, ``csc_indptr`` as its own CSC matrix) and E_zeta's (``k_ad`` at local rows
+    """E_a's entries (``k_aa`` among the Jacobian's CSC values; ``csc_order``, ``csc_indices``, ``csc_indptr`` as
+    its own CSC matrix) and E_zeta's (``k_ad`` at local rows
     ``row_ad`` and dashpot columns ``col_ad``), with a work array for the values."""
 
     n_a: int
     n_shape: int
     k_aa: np.ndarray
-    flat_aa: np.ndarray
     k_ad: np.ndarray
     row_ad: np.ndarray
     col_ad: np.ndarray
@@ -232,7 +231,7 @@ class BalloonDAE:
 
     @property
     def small(self) -> bool:
-        """Whether dense linear algebra is the cheaper (DENSE_MAX_STATES): IDA under ``auto``, the leg's fallback."""
+        """Whether IDA's dense linear solver is the cheaper (DENSE_MAX_STATES): its choice under ``auto``."""
         return self.layout.size <= DENSE_MAX_STATES
 
     # ------------------------------------------------------------------ state helpers
@@ -372,13 +371,13 @@ class BalloonDAE:
         return J
 
     # ------------------------------------------------------------------ consistent start
-    def dashpot_push(self, t, y, dense: bool = False, banded: bool = False) -> "DashpotPush":
+    def dashpot_push(self, t, y, banded: bool = False) -> "DashpotPush":
         """d/dt of the algebraic rows at (t, y) along the dashpots' rates: E_a a' + push = 0 gives the algebraic
         derivatives (:meth:`consistent_yp`), and [E_a, push] is the arclength leg's system (transient/fold.py).
-        The stiffness E_a as a CSC matrix, or ``dense`` as a dense array (small systems), or ``banded`` as a
-        :class:`~dedae.discrete.bordered.BorderedBand` (the shape block banded, the pressure row and column its
-        border). Each form comes straight from the Jacobian's CSC values through index maps fixed with the
-        pattern (no n x n matrix built and sliced per call)."""
+        The stiffness E_a as a CSC matrix, or ``banded`` as a :class:`~dedae.discrete.bordered.BorderedBand` (the
+        shape block banded, the pressure row and column its border). Either form comes straight from the
+        Jacobian's CSC values through index maps fixed with the pattern (no n x n matrix built and sliced per
+        call)."""
         L = self.layout
         mem = self.membrane
         q = self.split(y)[0]
@@ -392,9 +391,6 @@ class BalloonDAE:
         values = data[maps.k_aa]
         if banded:
             stiffness = self._banded_stiffness(maps, values)
-        elif dense:
-            stiffness = np.zeros((maps.n_a, maps.n_a))
-            np.put(stiffness, maps.flat_aa, values)
         else:
             stiffness = sp.csc_matrix((values[maps.csc_order], maps.csc_indices, maps.csc_indptr),
                                       shape=(maps.n_a, maps.n_a))
@@ -439,7 +435,7 @@ class BalloonDAE:
                 n_shape=n_s, half_band=half, k_band=np.flatnonzero(upper),
                 flat_band=(half + r_aa[upper] - c_aa[upper]) * n_s + c_aa[upper],
                 k_border=np.flatnonzero(~shape_block), flat_border=r_aa[~shape_block] * n_a + c_aa[~shape_block],
-                n_a=n_a, k_aa=np.flatnonzero(aa), flat_aa=ra[aa] * n_a + ca[aa], k_ad=np.flatnonzero(ad),
+                n_a=n_a, k_aa=np.flatnonzero(aa), k_ad=np.flatnonzero(ad),
                 row_ad=ra[ad], col_ad=cd[ad], csc_order=order, csc_indices=ra[aa][order].astype(np.int32),
                 csc_indptr=np.concatenate([[0], np.cumsum(np.bincount(ca[aa], minlength=n_a))]).astype(np.int32),
                 data=np.zeros(self.nnz))

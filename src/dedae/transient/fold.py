@@ -25,11 +25,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 from scipy.optimize import brentq
 
-from dedae.discrete.bordered import BorderedBand, NotConverged, solve_bordered
+from dedae.discrete.bordered import BorderedBand, solve_bordered
 from dedae.model.material import InadmissibleState
 from dedae.transient.dae import BalloonDAE
 
@@ -114,10 +112,9 @@ class ArclengthLeg:
         rhs = np.zeros((na + 1, 2))
         rhs[-1, 0] = 1.0
         rhs[:na, 1] = -E
-        try:
-            sol = solve_bordered(with_border(d.stiffness, b, row), rhs)
-        except NotConverged:  # the shape block (nearly) singular: a pivoted LU of the whole
-            sol = self._solve_directly(t, y, b, row, rhs)
+        sol = solve_bordered(with_border(d.stiffness, b, row), rhs)
+        if not np.all(np.isfinite(sol)):
+            raise np.linalg.LinAlgError("singular arclength system")
         ta, corr = sol[:, 0].copy(), sol[:, 1].copy()
         norm = np.sqrt(ta[-1] ** 2 + float(self.w @ ta[:n_s] ** 2))
         ta /= norm
@@ -133,20 +130,6 @@ class ArclengthLeg:
         self.evaluations += 1
         self._cache = (key, (dY, cY))
         return dY, cY
-
-    def _solve_directly(self, t, y, b, row, rhs) -> np.ndarray:
-        """The bordered system by one LU of the whole matrix (dense for small systems, SuperLU above): where block
-        elimination on the banded shape block does not reach roundoff."""
-        dae = self.dae
-        na = len(self.alg)
-        Jaa = dae.dashpot_push(t, y, dense=dae.small).stiffness
-        if dae.small:
-            A = np.empty((na + 1, na + 1))
-            A[:na, :na] = Jaa
-            A[:na, na] = b
-            A[na] = row
-            return np.linalg.solve(A, rhs)
-        return spla.splu(bordered_csc(Jaa, b, row)).solve(rhs)
 
 
 def with_border(stiffness: BorderedBand, column: np.ndarray, row: np.ndarray) -> BorderedBand:
@@ -251,29 +234,6 @@ def arclength_leg(dae: BalloonDAE, t0: float, y0, rtol: float, atol: float, t_st
     return LegEnd(reason, float(Y[-1]), np.array(Y[:-1]), dY[:-1], float(dY[-1]), float(Yb[-1]), np.array(Yb[:-1]),
                   path, s_end, leg.evaluations, message)
 
-
-
-def bordered_csc(E: sp.csc_matrix, b: np.ndarray, row: np.ndarray) -> sp.csc_matrix:
-    """[[E, b], [row]] as a CSC matrix, its arrays written directly (E's columns each gain the border row's entry,
-    the last column is b and the corner): a tangent at 640 states took 3.5 ms with ``scipy.sparse.bmat`` and
-    1.8 ms with this and E taken straight from the Jacobian's values (timed by hand). E's row indices must be
-    sorted within each column (canonical CSC; a test holds it to bmat's result)."""
-    na = E.shape[0]
-    per_column = np.diff(E.indptr)
-    indptr = np.empty(na + 2, dtype=np.int64)
-    indptr[0] = 0
-    indptr[1:na + 1] = np.cumsum(per_column + 1)
-    indptr[na + 1] = indptr[na] + na + 1
-    indices = np.empty(indptr[-1], dtype=np.int64)
-    data = np.empty(indptr[-1])
-    at_E = np.arange(E.nnz) + np.repeat(np.arange(na), per_column)  # one border entry per earlier column
-    indices[at_E], data[at_E] = E.indices, E.data
-    at_row = indptr[1:na + 1] - 1
-    indices[at_row], data[at_row] = na, row[:na]
-    last = slice(indptr[na], indptr[na] + na)
-    indices[last], data[last] = np.arange(na), b
-    indices[-1], data[-1] = na, row[na]
-    return sp.csc_matrix((data, indices, indptr), shape=(na + 1, na + 1))
 
 
 def project_onto_equilibrium(leg: ArclengthLeg, Y, rtol: float, atol: float) -> np.ndarray:

@@ -72,9 +72,9 @@ def test_dense_jacobian_is_the_sparse_one_and_auto_picks_the_solver_by_size():
 
 
 def test_dashpot_push_is_the_jacobian_sliced():
-    """The arclength leg's system (E_a and E_zeta r + E_t), dense and sparse, assembled from the CSC values through
-    fixed index maps, is the full Jacobian's algebraic rows sliced, under fixed air (the pressure row and
-    column) and under pressure control."""
+    """The arclength leg's system (E_a and E_zeta r + E_t), as a CSC matrix and banded, assembled from the CSC
+    values through fixed index maps, is the full Jacobian's algebraic rows sliced, under fixed air (the pressure
+    row and column) and under pressure control."""
     from dedae.model.loading import Pressure
 
     mat = Material(k=0.3, jlim=270.0, branches=(Branch(0.4, 200.0, 1.0), Branch(0.3, 270.0, 5.0)))
@@ -89,26 +89,25 @@ def test_dashpot_push_is_the_jacobian_sliced():
         t = 0.2
         J = dae.jacobian_matrix(t, y, 0.0).toarray()[L.algebraic]
         dif = np.r_[L.zeta1, L.zeta2]
-        sparse, dense = dae.dashpot_push(t, y), dae.dashpot_push(t, y, dense=True)
-        assert np.any(dense.rates != 0) and np.array_equal(dense.rates, sparse.rates)
-        push = J[:, dif] @ dense.rates
+        sparse, banded = dae.dashpot_push(t, y), dae.dashpot_push(t, y, banded=True)
+        assert np.any(sparse.rates != 0) and np.array_equal(banded.rates, sparse.rates)
+        push = J[:, dif] @ sparse.rates
         push[: L.n_shape] += mem.electric_gradient(q, dae.voltage(t)) * dae.voltage.rate_at(t)
-        for d in (dense, sparse):
-            E = d.stiffness.toarray() if hasattr(d.stiffness, "toarray") else d.stiffness
-            assert np.array_equal(E, J[:, L.algebraic])
+        E = J[:, L.algebraic]
+        assert np.array_equal(sparse.stiffness.toarray(), E)
+        for d in (sparse, banded):
             assert np.allclose(d.push, push, rtol=1e-13, atol=1e-13 * np.max(np.abs(push)))
         # banded: the shape block's upper triangle mirrored (symmetric to roundoff), the pressure its border
-        E = J[:, L.algebraic]
-        banded = dae.dashpot_push(t, y, banded=True).stiffness
-        assert np.allclose(banded.toarray(), E, rtol=0, atol=1e-13 * np.max(np.abs(E)))
+        assert np.allclose(banded.stiffness.toarray(), E, rtol=0, atol=1e-13 * np.max(np.abs(E)))
         n = L.n_shape
-        assert np.array_equal(banded.B, E[:n, n:]) and np.array_equal(banded.C, E[n:, :n])
+        assert np.array_equal(banded.stiffness.B, E[:n, n:]) and np.array_equal(banded.stiffness.C, E[n:, :n])
 
 
 def test_the_legs_banded_tangent_is_the_direct_solves():
     """The arclength leg's tangent and correction by block elimination on the banded shape block are those of a
-    pivoted LU of the whole bordered system, at 10 cells (dense LU) and 100 cells (SuperLU)."""
-    from dedae.transient.fold import ArclengthLeg, with_border
+    pivoted dense LU of the whole bordered system, at 10 and 100 cells."""
+    from dedae.discrete.bordered import eliminate
+    from dedae.transient.fold import with_border
 
     mat = Material.paper(0.5, 270.0)
     for cells in (10, 100):
@@ -118,14 +117,12 @@ def test_the_legs_banded_tangent_is_the_direct_solves():
         dae = BalloonDAE(mem, FixedAir.through(1.5, mem.volume(q), 300.0), VoltageProgram("ramp", rate=1.0))
         z = 0.01 * np.random.default_rng(1).standard_normal((2, 1, cells))
         y = dae.pack(q, z[0], z[1])
-        leg = ArclengthLeg(dae)
         d = dae.dashpot_push(0.1, y, banded=True)
         row = np.random.default_rng(2).standard_normal(len(dae.layout.algebraic) + 1)
         rhs = np.random.default_rng(3).standard_normal((len(row), 2))
-        from dedae.discrete.bordered import solve_bordered
-
-        banded = solve_bordered(with_border(d.stiffness, d.push, row), rhs)
-        direct = leg._solve_directly(0.1, y, d.push, row, rhs)
+        system = with_border(d.stiffness, d.push, row)
+        banded = eliminate(system, rhs)
+        direct = np.linalg.solve(system.toarray(), rhs)
         assert np.allclose(banded, direct, rtol=0, atol=1e-10 * np.max(np.abs(direct)))
 
 
@@ -352,23 +349,6 @@ def test_output_interpolant_is_exact_for_cubics_and_matches_a_step_to_its_order(
         mid = hermite((0.0, np.exp(0.0), np.exp(0.0)), (h, np.exp(h), np.exp(h)), h / 2)
         errs.append(abs(mid - np.exp(h / 2)))
     assert errs[0] / errs[1] == pytest.approx(16.0, rel=0.1)
-
-
-def test_bordered_csc_is_bmat():
-    """The arclength leg's bordered matrix written directly is scipy.sparse.bmat's."""
-    import scipy.sparse as sp
-
-    from dedae.transient.fold import bordered_csc
-
-    rng = np.random.default_rng(7)
-    dense = sp.random(9, 9, density=0.3, random_state=3).toarray()
-    dense[:, 4] = 0.0  # an empty column must not shift the rest
-    E = sp.csc_matrix(dense)
-    b, row = rng.standard_normal(9), rng.standard_normal(10)
-    ref = sp.bmat([[E, sp.csc_matrix(b[:, None])], [sp.csr_matrix(row[None, :9]), sp.csr_matrix([[row[9]]])]])
-    got = bordered_csc(E, b, row)
-    assert np.array_equal(got.toarray(), ref.toarray())
-    got.check_format(full_check=True)
 
 
 def test_compiled_residual_is_the_composed_one():

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dedae.discrete.bordered import BorderedBand, NotConverged, solve_bordered
+from dedae.discrete.bordered import BorderedBand, NotConverged, eliminate, solve_bordered
 
 
 def _system(n=60, hb=3, m=2, seed=0, smallest=None):
@@ -40,7 +40,7 @@ def test_solve_matches_a_pivoted_dense_solve_also_next_to_a_singular_band(m, sma
     system = _system(m=m, smallest=smallest, seed=3)
     A = system.toarray()
     rhs = np.random.default_rng(1).standard_normal((A.shape[0], 2))
-    x = solve_bordered(system, rhs)
+    x = eliminate(system, rhs)
     exact = np.linalg.solve(A, rhs)
     cond = np.linalg.cond(A)
     assert np.max(np.abs(x - exact)) <= 1e3 * cond * np.finfo(float).eps * np.max(np.abs(exact))
@@ -54,17 +54,20 @@ def test_refinement_is_what_makes_the_nearly_singular_case_exact(monkeypatch):
     rhs = np.random.default_rng(1).standard_normal((system.toarray().shape[0], 2))
     monkeypatch.setattr(bordered, "REFINEMENTS", 0)
     with pytest.raises(NotConverged):
-        solve_bordered(system, rhs)
+        eliminate(system, rhs)
 
 
 def test_a_zero_pivot_is_reported_not_hidden():
-    """S exactly singular in its leading entry: no factorisation without pivoting, NotConverged (the caller then
-    solves the whole matrix), never a wrong answer."""
+    """S exactly singular in its leading entry: no factorisation without pivoting, NotConverged from the
+    elimination, never a wrong answer; solve_bordered then solves the whole (regular) matrix by a pivoted LU."""
     system = _system(n=20, m=1)
     band = system.band.copy()
     band[-1, 0] = 0.0  # S[0, 0] = 0
+    singular = BorderedBand(band, system.B, system.C, system.D)
     with pytest.raises(NotConverged):
-        solve_bordered(BorderedBand(band, system.B, system.C, system.D), np.ones((21, 1)))
+        eliminate(singular, np.ones((21, 1)))
+    exact = np.linalg.solve(singular.toarray(), np.ones(21))
+    assert np.allclose(solve_bordered(singular, np.ones(21)), exact, rtol=0, atol=1e-12 * np.max(np.abs(exact)))
 
 
 def _inflated_terms(cells=30):
@@ -79,36 +82,36 @@ def _inflated_terms(cells=30):
     mem = Membrane(Grid.graded(cells), mat)
     q = inflate(mem, 1.5).q
     prob = EquilibriumProblem(mem, Pressure(1.5), 0.1)
-    return mem, prob.terms(q)
+    return mem, prob, prob.terms(q)
 
 
-def test_the_membranes_bordered_solve_is_the_sparse_lu_of_its_matrix():
-    """Membrane.solve_bordered (banded block elimination) against scipy's sparse LU of bordered_csc: the
-    Newton matrix of an inflated state with the gas row, and with an arclength-like dense row."""
-    import scipy.sparse.linalg as spla
-
-    mem, T = _inflated_terms()
+def test_the_newton_matrix_solve_is_a_pivoted_lu_of_it():
+    """EquilibriumProblem.solve_bordered (banded block elimination) against a dense pivoted LU of the Newton
+    matrix built from the sparse Hessian: an inflated state with the gas row, and with an arclength-like row."""
+    mem, prob, T = _inflated_terms()
     rng = np.random.default_rng(4)
+    K = mem.sparse(T.stiffness).toarray()
     for row, corner in ((0.3 * T.volume_gradient, 1.0), (rng.standard_normal(mem.n), 0.7)):
         rhs = rng.standard_normal(mem.n + 1)
-        x = mem.solve_bordered(T.stiffness, -T.volume_gradient, row, corner, rhs)
-        exact = spla.spsolve(mem.bordered_csc(T.stiffness, -T.volume_gradient, row, corner), rhs)
+        x = prob.solve_bordered(T, rhs, last_row=row, corner=corner)
+        A = np.block([[K, -T.volume_gradient[:, None]], [row[None, :], np.array([[corner]])]])
+        exact = np.linalg.solve(A, rhs)
         assert np.allclose(x, exact, rtol=0, atol=1e-10 * np.max(np.abs(exact)))
 
 
-def test_the_membranes_bordered_solve_falls_back_to_the_sparse_lu(monkeypatch):
+def test_the_newton_matrix_solve_falls_back_to_the_sparse_lu(monkeypatch):
     """Where block elimination does not converge, the whole matrix is solved by the sparse LU (same answer)."""
     import scipy.sparse.linalg as spla
 
-    import dedae.discrete.membrane as membrane
+    import dedae.discrete.bordered as bordered
 
-    mem, T = _inflated_terms()
+    mem, prob, T = _inflated_terms()
     rhs = np.random.default_rng(5).standard_normal(mem.n + 1)
 
     def refuse(system, rhs):
         raise NotConverged("forced")
 
-    monkeypatch.setattr(membrane, "solve_bordered", refuse)
-    x = mem.solve_bordered(T.stiffness, -T.volume_gradient, T.volume_gradient, 1.0, rhs)
-    exact = spla.spsolve(mem.bordered_csc(T.stiffness, -T.volume_gradient, T.volume_gradient, 1.0), rhs)
+    monkeypatch.setattr(bordered, "eliminate", refuse)
+    x = prob.solve_bordered(T, rhs, last_row=T.volume_gradient, corner=1.0)
+    exact = spla.spsolve(prob.bordered(T, last_row=T.volume_gradient, corner=1.0).tocsc(), rhs)
     assert np.array_equal(x, exact)

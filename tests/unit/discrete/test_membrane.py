@@ -103,7 +103,7 @@ def test_banded_storage_matches_the_sparse_matrix():
     # the bordered Newton matrix from its fixed pattern is [[H, c], [r^T, d]]
     rng = np.random.default_rng(3)
     c, r = rng.normal(size=mem.n), rng.normal(size=mem.n)
-    B = mem.bordered_csc(ct.hess, c, r, 0.7).toarray()
+    B = mem.bordered_band(ct.hess, c, r, 0.7).toarray()
     np.testing.assert_allclose(B[:-1, :-1], A, rtol=1e-14, atol=1e-14)
     np.testing.assert_array_equal(B[:-1, -1], c)
     np.testing.assert_array_equal(B[-1, :-1], r)
