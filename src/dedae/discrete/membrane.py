@@ -147,13 +147,10 @@ def force_kernel(q, z1, z2, phi, p, dX, X_sum, weight, dofs, k, jlim, shares, jl
     arrays of :meth:`Membrane.cell_terms`, preallocated by the caller; ``no_blocks`` an empty (0, 4, 4) array).
     Returns the enclosed volume."""
     # False, but not the constant False: numba compiles a copy of a kernel specialised on a literal argument
-    # (seconds for the response), where a run-time flag shares cell_terms_kernel's compiled callees
+    # (seconds for the response), where a run-time flag shares cell_terms_kernel's compiled version
     hessian = no_blocks.shape[0] > 0
-    _kinematics_kernel(q, dX, X_sum, nodes, cells)
-    response_kernel(cells[3], cells[4], z1, z2, k, jlim, shares, jlims, phi, hessian, point, branch)
-    V = _cell_kernel(nodes[0], nodes[1], cells[0], cells[1], cells[2], cells[3], cells[4], dX, X_sum, weight,
-                     point[1], point[2], point[1], point[1], point[1], hessian, dl1, dl2, grad, no_blocks, vgrad,
-                     no_blocks)
+    V = cell_terms_kernel(q, z1, z2, phi, hessian, dX, X_sum, weight, k, jlim, shares, jlims, nodes, cells, point,
+                          branch, dl1, dl2, grad, no_blocks, vgrad, no_blocks)
     for i in range(force.size):  # loops: a slice assignment costs seconds of compilation
         force[i] = 0.0
     for j in range(dX.size):

@@ -236,13 +236,19 @@ def check_admissible(l1, l2, resp: PointResponse) -> None:
         raise InadmissibleState(f"Gent lock reached (max I/J = {np.nanmax(resp.lock):.4f})")
 
 
+@njit(cache=True)
+def dashpot_rate(s_own, s_other, viscosity):
+    """d zeta_i / dt of a branch's dashpot (paper 2.12-2.14 in log form): (s_i - s_j / 2) / (3 eta), from the
+    branch spring's stresses in the dashpot's direction and the other; scalars (the DAE residual's kernel) or
+    arrays that broadcast (:func:`dashpot_rates`)."""
+    return (s_own - 0.5 * s_other) / (3.0 * viscosity)
+
+
 def dashpot_rates(material: Material, resp: PointResponse):
-    """d zeta/dt per branch and cell (paper 2.12-2.14 in log form); returns (r1, r2), each (nb, n)."""
+    """d zeta/dt per branch and cell (:func:`dashpot_rate`); returns (r1, r2), each (nb, n)."""
     s1, s2 = resp.branch_s
     eta = np.array([b.viscosity for b in material.branches]).reshape((-1,) + (1,) * (s1.ndim - 1))
-    r1 = (s1 - 0.5 * s2) / (3.0 * eta)
-    r2 = (s2 - 0.5 * s1) / (3.0 * eta)
-    return r1, r2
+    return dashpot_rate(s1, s2, eta), dashpot_rate(s2, s1, eta)
 
 
 def dissipation(material: Material, resp: PointResponse) -> np.ndarray:

@@ -24,7 +24,7 @@ from dedae.discrete.bordered import BorderedBand
 from dedae.discrete.membrane import Membrane, force_kernel
 from dedae.discrete.sparse import csc_scatter
 from dedae.model.loading import FixedAir, VoltageProgram
-from dedae.model.material import dashpot_rates
+from dedae.model.material import dashpot_rate, dashpot_rates
 
 
 #: the length against which IDA measures the error of a node coordinate: the clamp radius (the length unit)
@@ -129,47 +129,35 @@ def _jacobian_kernel(hess, vhess, p, valid, dl1, dl2, l1, l2, w, h11, h12, h22, 
 
 @njit(cache=True)
 def _residual_kernel(q, z1, z2, yp, phi, p, dX, X_sum, weight, dofs, k, jlim, shares, jlims, nodes, cells, point,
-                     branch, dl1, dl2, grad, vgrad, no_blocks, force, viscosity, n_shape, n_zeta, fixed_air,
-                     content, chamber_volume, kappa, p_atm, res):
-    """The DAE residual (BalloonDAE.residual) in one pass: the membrane's force rows (discrete.membrane.force_kernel),
-    the dashpot rows zeta' - (s_i - s_j / 2) / (3 eta) per branch and cell, the gas law p - p_gas(V)."""
+                     branch, dl1, dl2, grad, vgrad, no_blocks, force, viscosity, n_shape, n_zeta, res):
+    """The DAE residual's force and dashpot rows (BalloonDAE.residual) in one pass: grad F - p grad V
+    (discrete.membrane.force_kernel) and zeta' - r per branch and cell (model.material.dashpot_rate). Returns the
+    enclosed volume, for the gas law's row."""
     V = force_kernel(q, z1, z2, phi, p, dX, X_sum, weight, dofs, k, jlim, shares, jlims, nodes, cells, point,
                      branch, dl1, dl2, grad, vgrad, no_blocks, force)
     for i in range(n_shape):  # a loop: a slice assignment costs seconds of compilation
         res[i] = force[i]
     nb, nc = z1.shape
     for b in range(nb):
-        three_eta = 3.0 * viscosity[b]  # as model.material.dashpot_rates rounds it: yp = rates gives exact zeros
         for j in range(nc):
             s1 = branch[0, b, j]
             s2 = branch[1, b, j]
-            i = b * nc + j
-            res[n_shape + i] = yp[n_shape + i] - (s1 - 0.5 * s2) / three_eta
-            res[n_shape + n_zeta + i] = yp[n_shape + n_zeta + i] - (s2 - 0.5 * s1) / three_eta
-    if fixed_air:
-        res[n_shape + 2 * n_zeta] = p - (content * (V + chamber_volume) ** (-kappa) - p_atm)
+            i = n_shape + b * nc + j
+            res[i] = yp[i] - dashpot_rate(s1, s2, viscosity[b])
+            res[i + n_zeta] = yp[i + n_zeta] - dashpot_rate(s2, s1, viscosity[b])
+    return V
 
 
-@dataclass(frozen=True)
-class _ResidualWork:
-    """The residual kernel's fixed arguments and work arrays: ``membrane`` (grid, material and per-cell work
-    arrays, in force_kernel's order) and ``gas`` (content, chamber volume, exponent, p_atm of fixed air)."""
-
-    membrane: tuple
-    gas: tuple
-
-    @classmethod
-    def of(cls, membrane: Membrane, fixed_air) -> "_ResidualWork":
-        N = membrane.grid.cells
-        mat = membrane.material
-        shares, jlims = mat.branch_arrays()
-        arrays = (membrane.dX, membrane.X_sum, membrane.weight, np.ascontiguousarray(membrane.dofs),
-                  float(mat.k), float(mat.jlim), shares, jlims, np.empty((2, N + 1)), np.empty((5, N)),
-                  np.empty((4, N)), np.empty((2, mat.n_branches, N)), np.empty((N, 4)), np.empty((N, 4)),
-                  np.empty((N, 4)), np.empty((N, 4)), np.empty((0, 4, 4)), np.empty(membrane.n))
-        gas = ((float(fixed_air.content), float(fixed_air.chamber_volume), float(fixed_air.kappa),
-                float(fixed_air.p_atm)) if fixed_air is not None else (0.0, 0.0, 1.0, 0.0))
-        return cls(arrays, gas)
+def _residual_work(membrane: Membrane) -> tuple:
+    """The residual kernel's fixed arguments and work arrays from the grid to the force vector, in
+    force_kernel's order (allocated once per DAE: IDA calls the residual at every Newton iteration)."""
+    N = membrane.grid.cells
+    mat = membrane.material
+    shares, jlims = mat.branch_arrays()
+    return (membrane.dX, membrane.X_sum, membrane.weight, np.ascontiguousarray(membrane.dofs), float(mat.k),
+            float(mat.jlim), shares, jlims, np.empty((2, N + 1)), np.empty((5, N)), np.empty((4, N)),
+            np.empty((2, mat.n_branches, N)), np.empty((N, 4)), np.empty((N, 4)), np.empty((N, 4)), np.empty((N, 4)),
+            np.empty((0, 4, 4)), np.empty(membrane.n))
 
 
 @dataclass(frozen=True)
@@ -221,11 +209,10 @@ class BalloonDAE:
         self.fixed_air = isinstance(gas, FixedAir)
         mat = membrane.material
         self.layout = Layout(membrane.n, mat.n_branches, membrane.grid.cells, self.fixed_air)
-        self.eta = np.array([b.viscosity for b in mat.branches])[:, None]
-        self._rate_factor = 1.0 / (3.0 * self.eta[:, 0])  # d zeta/dt = (s_i - s_j / 2) / (3 eta) (paper 2.12-2.14)
-        self._viscosity = np.ascontiguousarray(self.eta[:, 0])
+        self._viscosity = np.array([b.viscosity for b in mat.branches], dtype=float)
+        self._rate_factor = 1.0 / (3.0 * self._viscosity)  # d rate / d stress (model.material.dashpot_rate)
         self._build_pattern()
-        self._work = _ResidualWork.of(membrane, gas if self.fixed_air else None)
+        self._work = _residual_work(membrane)
         self._dense_index = None  # flat positions of the CSC values in a dense array (jacobian_dense)
         self._push_maps_cache = None  # dashpot_push's index maps into the CSC values (_push_maps)
 
@@ -276,11 +263,12 @@ class BalloonDAE:
         2.12-2.14) and, at fixed air, the gas law (2.19), in one compiled pass (:func:`_residual_kernel`) over
         work arrays allocated once: IDA calls this at every Newton iteration."""
         L = self.layout
-        w = self._work
         p = float(y[L.ip]) if self.fixed_air else float(self.gas.value)
-        _residual_kernel(y[: L.n_shape], y[L.zeta1].reshape(L.n_branches, L.n_cells),
-                         y[L.zeta2].reshape(L.n_branches, L.n_cells), yp, float(self.voltage(t)), p, *w.membrane,
-                         self._viscosity, L.n_shape, L.n_branches * L.n_cells, self.fixed_air, *w.gas, res)
+        V = _residual_kernel(y[: L.n_shape], y[L.zeta1].reshape(L.n_branches, L.n_cells),
+                             y[L.zeta2].reshape(L.n_branches, L.n_cells), yp, float(self.voltage(t)), p, *self._work,
+                             self._viscosity, L.n_shape, L.n_branches * L.n_cells, res)
+        if self.fixed_air:
+            res[L.ip] = p - float(self.gas.pressure(V))
 
     # ------------------------------------------------------------------ Jacobian
     def _build_pattern(self):
