@@ -363,10 +363,11 @@ class TransientRun:
         at_fold = EquilibriumProblem(self.mem, self.gas, self.voltage(t_f), zf1, zf2)
         jump = self.other_branch_at_fold(at_fold, q_after)
         if jump is not None:  # the jump at t_f itself, and the run on from there
-            q_after, t_after, (za1, za2), landed = jump, t_f, (zf1, zf2), at_fold
+            (q_after, st_a), t_after, (za1, za2), landed = jump, t_f, (zf1, zf2), at_fold
         else:  # the landed state dt past the fold stands for it
             t_after, (za1, za2), landed = tj, (zj1, zj2), frozen
-        st_b, st_a = equilibrium_state(landed, qf), equilibrium_state(landed, q_after)
+            st_a = equilibrium_state(landed, q_after)
+        st_b = equilibrium_state(landed, qf)
         check = None if not scene.verify_snaps else verify_snap(
             at_fold, qf, landed, q_after, leg.tangent_y[: self.mem.n], V_tol=landing_tolerance(scene.rtol),
             V_max=scene.runaway_V, past=frozen if landed is at_fold else None)
@@ -383,8 +384,9 @@ class TransientRun:
 
     def other_branch_at_fold(self, at_fold: EquilibriumProblem, q_landed):
         """The state of the branch landed on at the fold's own dashpots (Newton from the landing, which is made
-        a multiple of the fold time's error past the fold so that the old branch is surely gone), or None
-        where Newton does not find it there as a stable state within 1e-3 of the landing's volume.
+        a multiple of the fold time's error past the fold so that the old branch is surely gone) and its
+        :func:`equilibrium_state`, or None where Newton does not find it there as a stable state within 1e-3 of
+        the landing's volume.
 
         The landing's dashpots have moved on by dt = rtol t_f along the old branch's rates, and just after
         a snap the new branch's volume moves fast with them: on fig. 7b's snap (80 cells) V after the jump came
@@ -398,7 +400,7 @@ class TransientRun:
         V_landed = self.mem.volume(q_landed)
         if not (state["stability"] > 0 and abs(state["V"] - V_landed) <= 1e-3 * max(1.0, abs(V_landed))):
             return None
-        return q
+        return q, state
 
     def on_same_branch(self, leg, q_after) -> bool:
         """Whether the landing is the state of the branch the run was on: descending from it at the dashpot
